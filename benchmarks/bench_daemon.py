@@ -57,7 +57,7 @@ STARTUP_TIMEOUT_S = 60.0
 BASELINE_CODE = """
 import asyncio, json, os, sys, time
 from neurotrack.service.clock import MonotonicClock
-from neurotrack.service.loop import LoopStats, run_fixed_rate
+from neurotrack.service.control.scheduler import LoopStats, run_fixed_rate
 rate, duration, precise = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
 async def main():
     clock, stats = MonotonicClock(precise_wait_s=precise), LoopStats(window=100000)
@@ -113,9 +113,9 @@ def _cpu_seconds(pid: int) -> float:
 
 def _store_mission(state_dir: Path) -> None:
     sys.path.insert(0, str(ROOT))
-    from neurotrack.service.mission_model import build_mission
-    from neurotrack.service.mission_protocol import MissionItem
-    from neurotrack.service.mission_store import MissionStore
+    from neurotrack.service.mission.model import build_mission
+    from neurotrack.service.mission.protocol import MissionItem
+    from neurotrack.service.mission.store import MissionStore
 
     items = [MissionItem(seq=i, frame=1, command=16, x=north, y=east)
              for i, (east, north) in enumerate(MISSION)]
@@ -213,7 +213,7 @@ import json, sys, time
 from neurotrack.geometry import Pose
 from neurotrack.service.config import load_config
 from neurotrack.service.daemon import build_control
-from neurotrack.service.loop import RateScheduler
+from neurotrack.service.control.scheduler import RateScheduler
 from neurotrack.service.transports.base import PoseSample, VehicleStatus
 control = build_control(load_config(None, {"loop.rate_hz": float(sys.argv[1])}))
 control.set_mission([(20.0, 0.0), (20.0, 20.0), (0.0, 20.0), (0.0, 0.5)], 0)

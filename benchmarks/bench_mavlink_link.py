@@ -26,8 +26,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from neurotrack.service.mavlink_link import MavlinkLink
-from neurotrack.service.transports.mavlink import MavlinkTransport, MavlinkTransportOptions
+from neurotrack.service.mavlink.link import MavlinkLink
+from neurotrack.service.mavlink.transport import MavlinkTransport, MavlinkTransportOptions
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from neurotrack.geometry import Command

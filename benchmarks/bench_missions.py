@@ -26,10 +26,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from neurotrack.service.mission_client import DownloadTransfer, MissionTransfer, UploadTransfer
-from neurotrack.service.mission_store import MissionStore
-from neurotrack.service.missions import MissionItem, MissionServer
-from neurotrack.service.waypoint_files import format_items, read_waypoint_file
+from neurotrack.service.mission.client import DownloadTransfer, MissionTransfer, UploadTransfer
+from neurotrack.service.mission.files import format_items, read_waypoint_file
+from neurotrack.service.mission.model import MissionItem
+from neurotrack.service.mission.server import MissionServer
+from neurotrack.service.mission.store import MissionStore
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 

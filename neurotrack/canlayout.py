@@ -1,7 +1,7 @@
 """The names of the CAN frames and signals that carry the pose and the command (pure).
 
 One definition for the three places that need them: the daemon's config section
-(``service.config.CanConfig``), the daemon's codec (``service.transports.can_codec.
+(``service.config.CanConfig``), the daemon's codec (``service.canbus.codec.
 CanLayout``) and the simulated rover (``sim.can_rover.CanRoverLayout``). The defaults
 are the names in the packaged DBC (``neurotrack/data/rover.dbc``, linked from
 ``deploy/rover.dbc``); other hardware names its own in the config. Whether a DBC

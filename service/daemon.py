@@ -16,7 +16,7 @@
                stop set (SIGTERM/SIGINT): zero setpoints streamed, links closed, return 0
 
 All state lives on one event loop; the control tick itself is synchronous
-(:class:`~neurotrack.service.control.ControlLoop`), so a mission arriving between
+(:class:`~neurotrack.service.control.tick.ControlLoop`), so a mission arriving between
 ticks can never be seen half-applied.
 """
 
@@ -36,15 +36,15 @@ from neurotrack.waypoints import PathLimits, WaypointPath
 
 from .clock import Clock
 from .config import Config
-from .control import ControlLoop, PathRequest, TickRecord
+from .control.safety import SafetyMonitor, SafetyParams, State
+from .control.scheduler import LoopStats, TickTiming, run_fixed_rate
+from .control.tick import ControlLoop, PathRequest, TickRecord
 from .errors import InitializationError
-from .mission_model import Mission
-from .mission_store import MissionStore, MissionStoreError
-from .missions import MissionServer
+from .mission.model import Mission
+from .mission.server import MissionServer
+from .mission.store import MissionStore, MissionStoreError
 from .notify import Notifier
 from .runlog import RunLog, run_log_path
-from .safety import SafetyMonitor, SafetyParams, State
-from .scheduler import LoopStats, TickTiming, run_fixed_rate
 from .transports.base import (
     GlobalOrigin,
     LinkNotice,
@@ -172,7 +172,7 @@ class Daemon:
         return server
 
     def _gcs_link(self) -> Any:
-        from .mavlink_link import MavlinkLink
+        from .mavlink.link import MavlinkLink
 
         url = self.config.gcs_link_url
         assert url is not None
@@ -184,7 +184,7 @@ class Daemon:
         if not self.links:
             return None
         try:
-            from .telemetry import Telemetry
+            from .mavlink.telemetry import Telemetry
         except ImportError as exc:  # service-mavlink's module missing: run without it
             _log.warning("event=telemetry_unavailable error=%r", str(exc))
             return None
@@ -418,7 +418,7 @@ class Daemon:
 
     def snapshot(self, record: TickRecord) -> Any:
         """The telemetry snapshot of a tick (service-mavlink's StatusSnapshot)."""
-        from .telemetry import StatusSnapshot
+        from .mavlink.telemetry import StatusSnapshot
 
         safety = self.control.safety
         err = record.error

@@ -20,7 +20,7 @@ import datetime as dt
 from pathlib import Path
 from typing import TextIO
 
-from .control import TickRecord
+from .control.tick import TickRecord
 
 COLUMNS = (
     "t", "state", "pose_x", "pose_y", "pose_theta", "pose_age_s", "ref_x", "ref_y",

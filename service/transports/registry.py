@@ -36,8 +36,8 @@ if TYPE_CHECKING:
 
 # backend name -> (module, class). Modules are imported on first use only.
 BACKENDS: dict[str, tuple[str, str]] = {
-    "mavlink": ("neurotrack.service.transports.mavlink", "MavlinkTransport"),
-    "can": ("neurotrack.service.transports.can", "CanTransport"),
+    "mavlink": ("neurotrack.service.mavlink.transport", "MavlinkTransport"),
+    "can": ("neurotrack.service.canbus.transport", "CanTransport"),
     "memory": ("neurotrack.service.transports.memory", "MemoryTransport"),
 }
 

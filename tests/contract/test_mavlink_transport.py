@@ -17,6 +17,9 @@ from typing import Any
 
 import pytest
 from neurotrack.service.clock import MonotonicClock
+from neurotrack.service.mavlink.engage import EngageRefusedError
+from neurotrack.service.mavlink.streams import StreamRateMonitor
+from neurotrack.service.mavlink.transport import MavlinkTransport
 from neurotrack.service.transports.base import (
     GlobalOrigin,
     LinkEvent,
@@ -25,9 +28,6 @@ from neurotrack.service.transports.base import (
     TransportError,
     VehicleStatus,
 )
-from neurotrack.service.transports.engage_rules import EngageRefusedError
-from neurotrack.service.transports.mavlink import MavlinkTransport
-from neurotrack.service.transports.mavlink_streams import StreamRateMonitor
 from neurotrack.sim.clock import ScaledClock
 from neurotrack.sim.faults import Fault, FaultSchedule
 from neurotrack.sim.mavlink_vehicle import VehicleConfig

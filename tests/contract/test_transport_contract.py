@@ -31,8 +31,8 @@ from typing import Any, ClassVar
 
 import pytest
 from neurotrack.service.clock import MonotonicClock
+from neurotrack.service.mavlink.transport import MavlinkTransport, MavlinkTransportOptions
 from neurotrack.service.transports.base import PoseSample, Transport
-from neurotrack.service.transports.mavlink import MavlinkTransport, MavlinkTransportOptions
 from neurotrack.service.transports.memory import MemoryTransport, MemoryVehicle
 
 from neurotrack.geometry import Command, Pose, wrap_angle

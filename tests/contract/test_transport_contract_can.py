@@ -17,9 +17,9 @@ from collections.abc import AsyncIterator, Callable
 
 import can
 import pytest
+from neurotrack.service.canbus.transport import CanBusSettings, CanTransport
 from neurotrack.service.clock import MonotonicClock
 from neurotrack.service.transports.base import PoseSample, Transport, VehicleStatus
-from neurotrack.service.transports.can import CanBusSettings, CanTransport
 from neurotrack.sim.can_rover import DEFAULT_DBC_PATH, CanRoverLayout, load_rover_frames
 
 from neurotrack.geometry import Command, Pose

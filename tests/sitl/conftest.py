@@ -8,7 +8,7 @@ ground-truth log use) starts with the daemon already listening.
 
 The mission is either written to the daemon's mission store before it starts
 (reloaded at start-up, deterministic timing) or uploaded over the GCS link with
-the missions engineer's client (:mod:`neurotrack.service.mission_client`).
+the missions engineer's client (:mod:`neurotrack.service.mission.client`).
 
 Analysis reads the simulator's ground-truth CSV (one row per physics step) and
 the daemon's run log and stderr once the processes have ended.
@@ -32,9 +32,9 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from neurotrack.service.mission_model import build_mission
-from neurotrack.service.mission_protocol import MissionItem
-from neurotrack.service.mission_store import MissionStore
+from neurotrack.service.mission.model import build_mission
+from neurotrack.service.mission.protocol import MissionItem
+from neurotrack.service.mission.store import MissionStore
 
 ROOT = Path(__file__).resolve().parents[2]
 SPEEDUP = 4.0

@@ -28,8 +28,8 @@ from typing import Any
 
 import pytest
 from neurotrack.service.config import load_config
-from neurotrack.service.mission_model import build_mission
-from neurotrack.service.mission_store import MissionStore
+from neurotrack.service.mission.model import build_mission
+from neurotrack.service.mission.store import MissionStore
 
 from .conftest import closest_approach_m, local_items, read_runlog, read_truth
 
@@ -82,7 +82,7 @@ DAEMON_SCRIPT = """
 import asyncio, json, sys
 from neurotrack.geometry import Command
 from neurotrack.service.transports.base import PoseSample, VehicleStatus
-from neurotrack.service.transports.can import CanBusSettings, CanTransport
+from neurotrack.service.canbus.transport import CanBusSettings, CanTransport
 
 async def main(drive_s):
     transport = CanTransport(CanBusSettings("udp_multicast", GROUP), open_timeout_s=20.0)

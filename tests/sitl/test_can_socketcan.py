@@ -15,8 +15,8 @@ from pathlib import Path
 
 import can
 import pytest
+from neurotrack.service.canbus.transport import CanBusSettings, CanTransport
 from neurotrack.service.transports.base import PoseSample
-from neurotrack.service.transports.can import CanBusSettings, CanTransport
 from neurotrack.sim.can_rover import CanRover, open_can_bus
 from neurotrack.sim.clock import ScaledClock
 from neurotrack.sim.faults import Fault, FaultSchedule

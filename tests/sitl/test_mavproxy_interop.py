@@ -18,7 +18,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from neurotrack.service.waypoint_files import read_waypoint_file
+from neurotrack.service.mission.files import read_waypoint_file
 
 from .test_upload_roundtrip import EXAMPLES, DaemonRig
 

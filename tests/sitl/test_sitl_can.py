@@ -19,16 +19,16 @@ from pathlib import Path
 
 import can
 import pytest
+from neurotrack.service.canbus.codec import CanLayout
+from neurotrack.service.canbus.transport import CanBusSettings, CanTransport
 from neurotrack.service.clock import MonotonicClock
 from neurotrack.service.config import Config, load_config
+from neurotrack.service.control.safety import State
 from neurotrack.service.daemon import Daemon
-from neurotrack.service.mission_model import build_mission
-from neurotrack.service.mission_protocol import MissionItem
-from neurotrack.service.mission_store import MissionStore
-from neurotrack.service.safety import State
+from neurotrack.service.mission.model import build_mission
+from neurotrack.service.mission.protocol import MissionItem
+from neurotrack.service.mission.store import MissionStore
 from neurotrack.service.transports.base import PoseSample, TransportError, VehicleStatus
-from neurotrack.service.transports.can import CanBusSettings, CanTransport
-from neurotrack.service.transports.can_codec import CanLayout
 from neurotrack.sim.can_rover import CanRover, CanRoverLayout, open_can_bus
 from neurotrack.sim.clock import ManualClock, ScaledClock
 from neurotrack.sim.faults import Fault, FaultSchedule
@@ -319,7 +319,7 @@ async def test_recv_on_a_closed_transport_raises_instead_of_hanging(
 
 
 def test_udp_multicast_is_refused_outside_a_private_namespace(tmp_path: Path) -> None:
-    from neurotrack.service.transports.can import check_multicast_is_private
+    from neurotrack.service.canbus.transport import check_multicast_is_private
 
     machine = tmp_path / "machine"  # what /sys/class/net lists on a networked host
     private = tmp_path / "private"  # ... and inside `ip netns exec` of a fresh namespace

@@ -13,7 +13,7 @@ import time
 
 import pytest
 from neurotrack.service.config import load_config
-from neurotrack.service.mission_client import UploadTransfer, run_transfer
+from neurotrack.service.mission.client import UploadTransfer, run_transfer
 
 from .conftest import Sitl, TruthRow, closest_approach_m, local_items, read_runlog, read_truth
 

@@ -13,8 +13,8 @@ from collections.abc import AsyncIterator
 from pathlib import Path
 
 import pytest
-from neurotrack.service.mavlink_link import MavlinkLink
-from neurotrack.service.telemetry import StatusSnapshot, Telemetry
+from neurotrack.service.mavlink.link import MavlinkLink
+from neurotrack.service.mavlink.telemetry import StatusSnapshot, Telemetry
 
 pytestmark = pytest.mark.sitl
 

@@ -22,10 +22,10 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import pytest
-from neurotrack.service import upload_cli
-from neurotrack.service.mission_store import MissionStore
-from neurotrack.service.missions import Mission
-from neurotrack.service.waypoint_files import read_waypoint_file
+from neurotrack.service.cli import upload as upload_cli
+from neurotrack.service.mission.files import read_waypoint_file
+from neurotrack.service.mission.model import Mission
+from neurotrack.service.mission.store import MissionStore
 
 from neurotrack.geodesy import latlon_to_enu
 

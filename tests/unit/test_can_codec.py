@@ -1,6 +1,6 @@
 """The CAN codecs of both ends: round trips, CRC and counter rules, DBC validation.
 
-The daemon's codec (``neurotrack.service.transports.can_codec``) and the
+The daemon's codec (``neurotrack.service.canbus.codec``) and the
 simulated rover's (``neurotrack.sim.can_rover``) are separate code, as the two
 ends of a real bus are; these tests pin each and check that they agree.
 """
@@ -13,16 +13,16 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from neurotrack.service.config import CanConfig, Config, LinkConfig
-from neurotrack.service.errors import ConfigError
-from neurotrack.service.transports.base import TransportCounters
-from neurotrack.service.transports.can import CanTransport
-from neurotrack.service.transports.can_codec import (
+from neurotrack.service.canbus.codec import (
     DEFAULT_DBC_PATH,
     CanCodec,
     CanLayout,
     CanLayoutError,
 )
+from neurotrack.service.canbus.transport import CanTransport
+from neurotrack.service.config import CanConfig, Config, LinkConfig
+from neurotrack.service.errors import ConfigError
+from neurotrack.service.transports.base import TransportCounters
 from neurotrack.sim.can_rover import CanRoverLayout, load_rover_frames
 
 from neurotrack.e2e import frame_crc

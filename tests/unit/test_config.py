@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from neurotrack.service import run_cli
+from neurotrack.service.cli import run as run_cli
 from neurotrack.service.config import SECTIONS, Config, load_config
 from neurotrack.service.errors import ConfigError, TransportUnavailable
 from neurotrack.service.transports.registry import BACKENDS, load_backend, parse_link_url

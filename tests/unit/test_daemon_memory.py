@@ -19,12 +19,12 @@ from pathlib import Path
 import pytest
 from neurotrack.service.clock import MonotonicClock
 from neurotrack.service.config import Config, load_config
+from neurotrack.service.control.safety import State
 from neurotrack.service.daemon import Daemon, build_control
 from neurotrack.service.errors import InitializationError
-from neurotrack.service.mission_model import Mission, build_mission
-from neurotrack.service.mission_protocol import MissionItem
-from neurotrack.service.mission_store import MissionStore
-from neurotrack.service.safety import State
+from neurotrack.service.mission.model import Mission, build_mission
+from neurotrack.service.mission.protocol import MissionItem
+from neurotrack.service.mission.store import MissionStore
 from neurotrack.service.transports.memory import MemoryVehicle
 
 from neurotrack.geometry import Command, Pose

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import pytest
-from neurotrack.service.transports.base import VehicleStatus
-from neurotrack.service.transports.engage_rules import (
+from neurotrack.service.mavlink.engage import (
     EngagementWatch,
     EngageRefusedError,
     EngageStep,
 )
+from neurotrack.service.transports.base import VehicleStatus
 
 
 def status(mode: str, armed: bool) -> VehicleStatus:

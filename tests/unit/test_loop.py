@@ -8,7 +8,7 @@ import math
 
 import pytest
 from neurotrack.service.clock import FakeClock, MonotonicClock
-from neurotrack.service.loop import (
+from neurotrack.service.control.scheduler import (
     LoopStats,
     RateScheduler,
     TickTiming,

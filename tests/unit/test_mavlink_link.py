@@ -13,8 +13,8 @@ from typing import Any
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from neurotrack.service.mavlink_link import MavlinkLink, MavlinkLinkError
-from neurotrack.service.mavlink_url import LinkAddress, parse_link_url
+from neurotrack.service.mavlink.link import MavlinkLink, MavlinkLinkError
+from neurotrack.service.mavlink.url import LinkAddress, parse_link_url
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 os.environ.setdefault("MAVLINK20", "1")

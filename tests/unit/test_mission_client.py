@@ -15,16 +15,17 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from neurotrack.service.mission_client import (
+from neurotrack.service.mission.client import (
     ClearTransfer,
     DownloadTransfer,
     MissionTransfer,
     TransferOutcome,
     UploadTransfer,
 )
-from neurotrack.service.mission_protocol import wire_key
-from neurotrack.service.mission_store import MissionStore
-from neurotrack.service.missions import Mission, MissionItem, MissionServer
+from neurotrack.service.mission.model import Mission, MissionItem
+from neurotrack.service.mission.protocol import wire_key
+from neurotrack.service.mission.server import MissionServer
+from neurotrack.service.mission.store import MissionStore
 from neurotrack.service.transports.base import GlobalOrigin
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
@@ -262,7 +263,7 @@ def test_items_out_of_order_are_refused_before_sending() -> None:
 
 
 def test_compare_works_at_wire_precision() -> None:
-    from neurotrack.service.upload_cli import compare
+    from neurotrack.service.cli.upload import compare
 
     sent = local_items([(1.0, 2.0), (3.0, 4.0)])
     assert compare(sent, sent, 1e4) is None
@@ -274,7 +275,7 @@ def test_compare_works_at_wire_precision() -> None:
 
 
 def test_signing_key_file_is_hex_or_raw_and_exactly_32_bytes(tmp_path: Path) -> None:
-    from neurotrack.service.upload_cli import UsageError, read_signing_key
+    from neurotrack.service.cli.upload import UsageError, read_signing_key
 
     key = bytes(range(32))
     (tmp_path / "hex").write_text(key.hex() + "\n")
@@ -289,7 +290,7 @@ def test_signing_key_file_is_hex_or_raw_and_exactly_32_bytes(tmp_path: Path) -> 
 
 
 def test_describe_prints_local_items_in_enu_like_our_files() -> None:
-    from neurotrack.service.upload_cli import describe
+    from neurotrack.service.cli.upload import describe
 
     text = describe(local_items([(10.0, 2.5)]))  # NED: 10 m north, 2.5 m east
     assert "x 2.500 m east  y 10.000 m north" in text
@@ -300,7 +301,7 @@ def test_describe_prints_local_items_in_enu_like_our_files() -> None:
 def test_cli_refuses_bad_timeouts_and_targets_before_any_io(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from neurotrack.service import upload_cli
+    from neurotrack.service.cli import upload as upload_cli
 
     mission = tmp_path / "m.csv"
     mission.write_text("x,y\n1,2\n")

@@ -9,8 +9,9 @@ from typing import Any
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from neurotrack.service.mission_store import MissionStore
-from neurotrack.service.missions import Mission, MissionServer
+from neurotrack.service.mission.model import Mission
+from neurotrack.service.mission.server import MissionServer
+from neurotrack.service.mission.store import MissionStore
 from neurotrack.service.transports.base import GlobalOrigin
 from pymavlink.dialects.v20 import ardupilotmega as mav
 

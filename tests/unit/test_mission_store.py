@@ -10,8 +10,8 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from neurotrack.service.mission_store import MissionStore, MissionStoreError
-from neurotrack.service.missions import Mission, MissionItem
+from neurotrack.service.mission.model import Mission, MissionItem
+from neurotrack.service.mission.store import MissionStore, MissionStoreError
 
 
 def _mission(north_m: float) -> Mission:
@@ -67,8 +67,8 @@ def test_a_process_killed_between_write_and_rename_leaves_the_old_file(tmp_path:
     script = textwrap.dedent(f"""
         import os, signal
         from pathlib import Path
-        from neurotrack.service.mission_store import MissionStore
-        from neurotrack.service.missions import Mission, MissionItem
+        from neurotrack.service.mission.store import MissionStore
+        from neurotrack.service.mission.model import Mission, MissionItem
         store = MissionStore(Path({str(path)!r}),
                              before_rename=lambda _: os.kill(os.getpid(), signal.SIGKILL))
         store.save(Mission(items=(MissionItem(0, 1, 16, 7.0, 7.0),),

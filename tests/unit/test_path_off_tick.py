@@ -10,8 +10,9 @@ from __future__ import annotations
 import pytest
 from neurotrack.service.clock import FakeClock
 from neurotrack.service.config import load_config
+from neurotrack.service.control.scheduler import RateScheduler
+from neurotrack.service.control.tick import START_OFFSET_M, ControlLoop, TickRecord
 from neurotrack.service.daemon import build_control
-from neurotrack.service.loop import START_OFFSET_M, ControlLoop, RateScheduler, TickRecord
 from neurotrack.service.transports.base import PoseSample, VehicleStatus
 
 from neurotrack.geometry import STOP, Pose

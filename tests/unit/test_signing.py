@@ -16,11 +16,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from neurotrack.service.mavlink_link import MavlinkLink
-from neurotrack.service.mission_store import MissionStore
-from neurotrack.service.missions import MissionServer
+from neurotrack.service.mavlink.link import MavlinkLink
+from neurotrack.service.mavlink.transport import MavlinkTransport
+from neurotrack.service.mission.server import MissionServer
+from neurotrack.service.mission.store import MissionStore
 from neurotrack.service.transports.base import PoseSample, TransportError
-from neurotrack.service.transports.mavlink import MavlinkTransport
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from neurotrack.geometry import Pose

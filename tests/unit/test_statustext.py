@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from neurotrack.service.statustext import GAP, StatustextAssembler
+from neurotrack.service.mavlink.statustext import GAP, StatustextAssembler
 
 AP = (1, 1)
 FIRST = "Ignoring SET_POSITION_TARGET_LOCAL_NED; set ACC_IG"  # exactly 50 characters

@@ -12,9 +12,9 @@ from typing import Any
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from neurotrack.service.mavlink_link import MavlinkLink
-from neurotrack.service.statustext import StatustextAssembler
-from neurotrack.service.telemetry import NAMES, StatusSnapshot, Telemetry, snapshot_values
+from neurotrack.service.mavlink.link import MavlinkLink
+from neurotrack.service.mavlink.statustext import StatustextAssembler
+from neurotrack.service.mavlink.telemetry import NAMES, StatusSnapshot, Telemetry, snapshot_values
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 os.environ.setdefault("MAVLINK20", "1")

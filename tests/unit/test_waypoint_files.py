@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from neurotrack.service.waypoint_files import (
+from neurotrack.service.mission.files import (
     WaypointFileError,
     detect_format,
     format_items,

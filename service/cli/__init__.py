@@ -1,4 +1,4 @@
-"""Subcommands owned by the daemon package: run, upload, mission, status.
+"""The daemon package's command-line front ends: run, upload, mission, status.
 
 Each lives in its own module, imported only when its command runs, so that
 ``neurotrack status`` does not pay for the daemon's imports and vice versa.
@@ -10,10 +10,10 @@ import importlib
 
 # command -> module (relative to this package) exposing main(command, argv) -> int
 _MODULES = {
-    "run": ".run_cli",
-    "upload": ".upload_cli",
-    "mission": ".upload_cli",
-    "status": ".status_cli",
+    "run": ".run",
+    "upload": ".upload",
+    "mission": ".upload",
+    "status": ".status",
 }
 
 

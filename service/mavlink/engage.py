@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import enum
 
-from .base import TransportError, VehicleStatus
+from ..transports.base import TransportError, VehicleStatus
 
 
 class EngageRefusedError(TransportError):

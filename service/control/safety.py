@@ -52,7 +52,7 @@ from dataclasses import dataclass
 
 from neurotrack.geometry import STOP, Command, Pose
 
-from .transports.base import PoseSample, VehicleStatus
+from ..transports.base import PoseSample, VehicleStatus
 
 _ZERO_EPS = 1e-6
 

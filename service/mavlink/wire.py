@@ -20,7 +20,7 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
-from .mavlink_url import LinkAddress
+from .url import LinkAddress
 
 log = logging.getLogger(__name__)
 

@@ -23,10 +23,10 @@ import signal
 import sys
 from pathlib import Path
 
-from .clock import MonotonicClock
-from .config import Config, load_config
-from .errors import ConfigError, InitializationError
-from .transports.base import TransportError
+from ..clock import MonotonicClock
+from ..config import Config, load_config
+from ..errors import ConfigError, InitializationError
+from ..transports.base import TransportError
 
 EXIT_OK = 0
 EXIT_STARTUP_FAILED = 1
@@ -82,7 +82,7 @@ def _setup_logging(level: str) -> None:
 
 
 async def _serve(config: Config) -> int:
-    from .daemon import Daemon
+    from ..daemon import Daemon
 
     clock = MonotonicClock(config.loop.speedup)
     stop = asyncio.Event()

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from .mission_model import MissionItem
-from .mission_protocol import (
+from .model import MissionItem
+from .protocol import (
     RESULT_ACCEPTED,
     AmbiguousScaleError,
     MavMessage,

@@ -24,10 +24,10 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from .config import SIGNING_KEY_BYTES, decode_signing_key
-from .mavlink_link import MavlinkLink, MavlinkLinkError, MavMessage
-from .statustext import StatustextAssembler
-from .telemetry import NAMES, STATE_NAMES
+from ..config import SIGNING_KEY_BYTES, decode_signing_key
+from ..mavlink.link import MavlinkLink, MavlinkLinkError, MavMessage
+from ..mavlink.statustext import StatustextAssembler
+from ..mavlink.telemetry import NAMES, STATE_NAMES
 
 DEFAULT_URL = "udpout:127.0.0.1:14560"
 REFRESH_S = 0.5

@@ -24,8 +24,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .config import SIGNING_KEY_BYTES, decode_signing_key
-from .mission_client import (
+from ..config import SIGNING_KEY_BYTES, decode_signing_key
+from ..mission.client import (
     ClearTransfer,
     DownloadTransfer,
     MissionTransfer,
@@ -33,9 +33,9 @@ from .mission_client import (
     UploadTransfer,
     run_transfer,
 )
-from .mission_model import MissionItem
-from .mission_protocol import TransferTimeouts, wire_key
-from .waypoint_files import FORMATS, WaypointFileError, read_waypoint_file, write_waypoint_file
+from ..mission.files import FORMATS, WaypointFileError, read_waypoint_file, write_waypoint_file
+from ..mission.model import MissionItem
+from ..mission.protocol import TransferTimeouts, wire_key
 
 DEFAULT_TO = "udpout:127.0.0.1:14560"
 CLIENT_IDS = (255, 190)

@@ -4,7 +4,7 @@ Every reader returns the mission as :class:`MissionItem` values, exactly as they
 will go on the wire, or raises :class:`WaypointFileError` naming the file, the
 line and what is wrong. Nothing is half-read: the first problem stops the read,
 so a caller can validate a whole file before sending anything. The rules are
-those of the daemon's server (``mission_model.check_item``), so a file that
+those of the daemon's server (``model.check_item``), so a file that
 reads cleanly is not refused for its content. See docs/MISSIONS.md.
 
 Frames, precisely:
@@ -35,8 +35,8 @@ import yaml
 
 from neurotrack.frames import xy_enu_to_ned, xy_ned_to_enu
 
-from .mission_model import MissionItem, check_item
-from .mission_protocol import (
+from .model import MissionItem, check_item
+from .protocol import (
     CMD_NAV_WAYPOINT,
     FRAME_GLOBAL,
     FRAME_GLOBAL_RELATIVE_ALT,

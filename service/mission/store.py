@@ -23,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .mission_model import Mission, MissionItem, check_item
+from .model import Mission, MissionItem, check_item
 
 __all__ = ["FORMAT_VERSION", "MissionStore", "MissionStoreError"]
 

@@ -47,7 +47,8 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from .mission_model import (
+from ..transports.base import GlobalOrigin
+from .model import (
     EMPTY_MISSION,
     ORIGIN_TOLERANCE_M,
     Mission,
@@ -58,7 +59,7 @@ from .mission_model import (
     origin_moved_m,
     reconvert,
 )
-from .mission_protocol import (
+from .protocol import (
     CMD_DO_SET_MISSION_CURRENT,
     MAX_ITEMS,
     MISSION_TYPE_ALL,
@@ -79,10 +80,9 @@ from .mission_protocol import (
     raw_item_from_message,
     result_name,
 )
-from .mission_store import MissionStore, MissionStoreError
-from .transports.base import GlobalOrigin
+from .store import MissionStore, MissionStoreError
 
-__all__ = ["Mission", "MissionItem", "MissionServer"]
+__all__ = ["MissionServer"]
 
 _log = logging.getLogger(__name__)
 

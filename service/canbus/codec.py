@@ -33,7 +33,7 @@ from neurotrack.canlayout import CanSignalNames
 from neurotrack.e2e import COUNTER_MODULO, CounterCheck, CounterVerdict, frame_crc
 from neurotrack.geometry import Command, Pose, wrap_angle
 
-from .base import TransportCounters
+from ..transports.base import TransportCounters
 
 # The default layout ships inside the package (deploy/rover.dbc links to it), so a plain
 # pip install finds it; the config names another file for other hardware.

@@ -27,7 +27,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from neurotrack.frames import xy_ned_to_enu
 from neurotrack.geodesy import latlon_to_enu
 
-from .mission_protocol import (
+from ..transports.base import GlobalOrigin
+from .protocol import (
     CMD_NAV_WAYPOINT,
     FRAME_LOCAL_NED,
     MAX_RANGE_M,
@@ -42,7 +43,6 @@ from .mission_protocol import (
     SUPPORTED_FRAMES,
     MissionItem,
 )
-from .transports.base import GlobalOrigin
 
 __all__ = [
     "EMPTY_MISSION",

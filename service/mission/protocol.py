@@ -112,7 +112,7 @@ class TransferTimeouts:
 class ReplyLink(Protocol):
     """What a mission endpoint needs from a link: a way to send one message.
 
-    :class:`~neurotrack.service.mavlink_link.MavlinkLink` satisfies it; unit tests
+    :class:`~neurotrack.service.mavlink.link.MavlinkLink` satisfies it; unit tests
     use a recording fake.
     """
 

@@ -42,9 +42,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from neurotrack.frames import pose_from_ned, yaw_rate_enu_to_ned
 from neurotrack.geometry import Command
 
-from ..mavlink_link import MavlinkLink, MavMessage
-from ..statustext import StatustextAssembler
-from .base import (
+from ..transports.base import (
     GlobalOrigin,
     LinkEvent,
     LinkNotice,
@@ -53,8 +51,10 @@ from .base import (
     TransportError,
     VehicleStatus,
 )
-from .engage_rules import EngagementWatch, EngageRefusedError, EngageStep
-from .mavlink_streams import StreamRateMonitor
+from .engage import EngagementWatch, EngageRefusedError, EngageStep
+from .link import MavlinkLink, MavMessage
+from .statustext import StatustextAssembler
+from .streams import StreamRateMonitor
 
 log = logging.getLogger(__name__)
 

@@ -33,9 +33,9 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from .mavlink_url import LinkAddress, parse_link_url
-from .mavlink_wire import Wire, make_wire
-from .transports.base import TransportError
+from ..transports.base import TransportError
+from .url import LinkAddress, parse_link_url
+from .wire import Wire, make_wire
 
 __all__ = [
     "UNSIGNED_ALLOWED_IDS",
@@ -44,7 +44,6 @@ __all__ = [
     "MavlinkLink",
     "MavlinkLinkError",
     "MessageHandler",
-    "parse_link_url",
 ]
 
 log = logging.getLogger(__name__)

@@ -20,13 +20,13 @@ from neurotrack.governor import ReferenceGovernor
 from neurotrack.rover import RoverLimits, clamp_command
 from neurotrack.waypoints import PathLimits, WaypointPath
 
+from ..transports.base import LinkEvent, PoseSample, VehicleStatus
 from .safety import SafetyMonitor, State, StopReason, Transition
 from .scheduler import TickTiming
-from .transports.base import LinkEvent, PoseSample, VehicleStatus
 
 # The logger keeps the name these lines had before the module was split out of
 # loop.py, so log filters and configurations that name it keep working.
-_log = logging.getLogger("neurotrack.service.loop")
+_log = logging.getLogger(__name__)
 _MAX_DT_S = 0.1  # a tick after a long stall still integrates at most this much (PX4 clamps dt)
 START_OFFSET_M = 0.1  # a path built off the tick is used if the rover is this close to its start
 TAKEOVER_OFFSET_M = 2.0  # ... or this close for a takeover (moving on; the reference starts

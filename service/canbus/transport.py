@@ -47,8 +47,8 @@ import can
 from neurotrack.geometry import Command
 
 from ..clock import Clock, MonotonicClock
-from .base import LinkEvent, PoseSample, Transport, TransportError, VehicleStatus
-from .can_codec import CanCodec, CanLayout, CanLayoutError
+from ..transports.base import LinkEvent, PoseSample, Transport, TransportError, VehicleStatus
+from .codec import CanCodec, CanLayout, CanLayoutError
 
 if TYPE_CHECKING:
     from ..config import Config
