@@ -2,8 +2,9 @@
 
 Measures, in one run and on the same inputs:
 
-* ``NeuralTracker.step`` (the object API the daemon calls: Pose/DesiredState in, Command out),
-* ``neural_step_xy`` (the float kernel: the same checks and numbers on bare floats),
+* ``NeuralTracker.step`` (the object API the daemon calls: Pose/DesiredState in, Command out:
+  eq 3 error, input checks, then ``neural_law``),
+* ``neural_law`` alone (eqs 9-11 on a given eq 3 error: the one implementation of the law),
 * a baseline written the straightforward numpy way (rotation matrix @ vector, np.exp,
   np.float64 scalars), computing the same step,
 * for reference: the backstepping and pure-pursuit trackers, and the rover plant's
@@ -30,9 +31,9 @@ from neurotrack.controllers import (
     NeuralParams,
     NeuralTracker,
     make_tracker,
-    neural_step_xy,
+    neural_law,
 )
-from neurotrack.geometry import Command, DesiredState, Pose
+from neurotrack.geometry import Command, DesiredState, Pose, tracking_error
 from neurotrack.rover import RoverParams, RoverState, step_rover
 
 TARGET_US = 3.0
@@ -79,7 +80,8 @@ def _bodies(calls: int) -> dict[str, Callable[[], None]]:
     idx = [k % len(cases) for k in range(calls)]
     tracker = NeuralTracker(p)
     back, pp = make_tracker("backstepping"), make_tracker("pure_pursuit")
-    floats = [(r.x, r.y, r.theta, d.x, d.y, d.theta) for r, d in cases]
+    errors = [tracking_error(r, d) for r, d in cases]
+    floats = [(e.e_d, e.e_l, e.e_theta) for e in errors]
     arrays = [(np.array([r.x, r.y, r.theta]), np.array([d.x, d.y, d.theta])) for r, d in cases]
     rover, state = RoverParams(), RoverState(0.0, 0.0, 0.0)
     cmd = Command(1.0, 0.5)
@@ -89,10 +91,10 @@ def _bodies(calls: int) -> dict[str, Callable[[], None]]:
         for k in idx:
             tracker.step(*cases[k], dt)
 
-    def float_kernel() -> None:
+    def law_only() -> None:
         vs = t = 0.0
         for k in idx:
-            _, _, vs = neural_step_xy(p, vs, t, *floats[k], 1.0, 0.5, dt)
+            _, _, vs = neural_law(p, vs, t, *floats[k], 1.0, 0.5, dt)
             t += dt
 
     def numpy_naive() -> None:
@@ -114,7 +116,7 @@ def _bodies(calls: int) -> dict[str, Callable[[], None]]:
             step_rover(rover, state, cmd, 0.001)
 
     return {"numpy baseline (neural)": numpy_naive, "NeuralTracker.step": tracker_step,
-            "neural_step_xy (float kernel)": float_kernel,
+            "neural_law (eqs 9-11, error given)": law_only,
             "BacksteppingTracker.step": backstepping, "PurePursuitTracker.step": pure_pursuit,
             "step_rover (ideal, dt 1 ms)": plant}
 
@@ -139,7 +141,7 @@ def main() -> None:
     for name, us in samples.items():
         median_us = statistics.median(us)
         ratio = statistics.median(b / u for b, u in zip(base, us, strict=True))
-        neural = name.startswith(("Neural", "neural_"))
+        neural = name.startswith("NeuralTracker")
         meets = ("met" if median_us <= TARGET_US else "missed") if neural else ""
         print(f"| {name} | {median_us:.2f} | {min(us):.2f} | {ratio:.1f}x | {meets} |")
     print("\n(target judged on the median; 'best' is the fastest repeat, a hint of the"

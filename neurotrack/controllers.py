@@ -61,7 +61,6 @@ from neurotrack.trackers_neural import (
     NeuralTracker,
     neural_law,
     neural_step,
-    neural_step_xy,
 )
 
 __all__ = [
@@ -80,7 +79,6 @@ __all__ = [
     "make_tracker",
     "neural_law",
     "neural_step",
-    "neural_step_xy",
     "pure_pursuit_law",
     "pure_pursuit_step",
     "ramp_factor",

@@ -89,6 +89,22 @@ class Command:
         return math.isfinite(self.v) and math.isfinite(self.w)
 
 
+# Every tracker builds a Command each control step. The __init__ that
+# dataclass(frozen=True) writes sets each field through object.__setattr__, which
+# took ~15 % of a whole neural step (benchmarks/bench_controller.py); this one sets
+# the two slots through their descriptors. Same signature and result, and the
+# instance stays frozen: Command.__setattr__ still raises FrozenInstanceError.
+_set_v = vars(Command)["v"].__set__
+_set_w = vars(Command)["w"].__set__
+
+
+def _command_init(self: Command, v: float, w: float) -> None:
+    _set_v(self, v)
+    _set_w(self, w)
+
+
+setattr(Command, "__init__", _command_init)  # noqa: B010 (mypy: no method assignment)
+
 STOP = Command(0.0, 0.0)
 
 

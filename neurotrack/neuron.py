@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from math import exp as _exp
 
 
 def _check_gain(name: str, value: float, *, positive: bool) -> None:
@@ -70,6 +71,9 @@ class NeuronParams:
 def shunting_equilibrium(a: float, b: float, d: float, e_d: float) -> float:
     """The fixed point of eq 9 for a constant input: (B f(e) - D g(e)) / (A + |e|) [m/s].
 
+    It is the state the exact step reaches as dt -> inf (E = 0), so it is computed by
+    :func:`shunting_zoh` itself: one formula for the step and its fixed point.
+
     Args:
         a, b, d: A [1/s], B [m/s], D [m/s] (validated by the caller).
         e_d: driving-direction error eD [m], finite.
@@ -78,12 +82,7 @@ def shunting_equilibrium(a: float, b: float, d: float, e_d: float) -> float:
         The equilibrium in [-D, B]; 0 when A = 0 and eD = 0 (eq 9 is then dvs/dt = 0
         and any state is an equilibrium; 0 is the rest state).
     """
-    if e_d > 0.0:
-        # b * (e / (a + e)): the ratio is <= 1 in floating point, so the result is <= b.
-        return b * (e_d / (a + e_d))
-    if e_d < 0.0:
-        return -d * (-e_d / (a - e_d))
-    return 0.0
+    return shunting_zoh(0.0, e_d, a, b, d, math.inf)
 
 
 def shunting_zoh(vs: float, e_d: float, a: float, b: float, d: float, dt: float) -> float:
@@ -93,7 +92,7 @@ def shunting_zoh(vs: float, e_d: float, a: float, b: float, d: float, dt: float)
         vs: current neuron state [m/s], in [-D, B].
         e_d: driving-direction error eD [m], finite.
         a, b, d: A [1/s] >= 0, B [m/s] > 0, D [m/s] > 0.
-        dt: step [s], >= 0.
+        dt: step [s], >= 0 (math.inf gives the fixed point).
 
     Returns:
         vs(t + dt) [m/s], in [-D, B] for every finite e_d and dt >= 0.
@@ -101,9 +100,15 @@ def shunting_zoh(vs: float, e_d: float, a: float, b: float, d: float, dt: float)
     rate = a + abs(e_d)  # [1/s]
     if rate == 0.0:
         return vs  # A = 0 and eD = 0: dvs/dt = 0
-    decay = math.exp(-rate * dt)  # in [0, 1]
-    v_eq = shunting_equilibrium(a, b, d, e_d)
-    nxt = v_eq + (vs - v_eq) * decay
+    # v_eq = (B f - D g) / (A + |eD|); B (e / (A + e)): the ratio is <= 1 in floating
+    # point, so v_eq <= B (and >= -D) however large the error.
+    if e_d > 0.0:
+        v_eq = b * (e_d / rate)
+    elif e_d < 0.0:
+        v_eq = -d * (-e_d / rate)
+    else:
+        v_eq = 0.0
+    nxt = v_eq + (vs - v_eq) * _exp(-rate * dt)  # exp(...) in [0, 1]
     # Convex combination of two points of [-D, B]; clamp only absorbs rounding.
     if nxt > b:
         return b

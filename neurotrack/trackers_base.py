@@ -11,6 +11,10 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import fields
+from math import cos as _cos
+from math import isfinite as _isfinite
+from math import remainder as _remainder
+from math import sin as _sin
 from typing import Protocol
 
 from neurotrack.geometry import Command, DesiredState, Pose
@@ -81,28 +85,35 @@ def check_poses(robot: Pose, desired: DesiredState) -> None:
 
 
 def pose_error(robot: Pose, desired: DesiredState) -> tuple[float, float, float]:
-    """Eq 3 on the poses, checked for overflow (positions ~1e308 apart).
+    """Eq 3 on the poses, checked for non-finite input and overflow (the trackers' hot path).
 
     Returns:
         (e_d [m], e_l [m], e_theta [rad] in (-pi, pi]).
+
+    Raises:
+        ValueError: naming a non-finite pose component, or if the poses are so far
+            apart (~1e308 m) that the error overflows.
     """
-    check_poses(robot, desired)
     thc = robot.theta
     dx = desired.x - robot.x
     dy = desired.y - robot.y
-    c = math.cos(thc)
-    s = math.sin(thc)
+    d_th = desired.theta - thc
+    # One test per stage on the fast path. A sum that is not finite is a bad input
+    # (check_poses names it) or finite inputs so large that the sum overflows (go on).
+    if not _isfinite(dx + dy + d_th + thc):
+        check_poses(robot, desired)
+    c = _cos(thc)
+    s = _sin(thc)
     e_d = c * dx + s * dy
     e_l = c * dy - s * dx
-    d_th = desired.theta - thc
-    if e_d * 0.0 + e_l * 0.0 + d_th * 0.0 != 0.0:
+    if not _isfinite(e_d + e_l + d_th) and not (
+        _isfinite(e_d) and _isfinite(e_l) and _isfinite(d_th)
+    ):
         raise ValueError(
             f"tracking error overflows: robot {robot} and desired {desired} too far apart"
         )
-    e_th = math.remainder(d_th, TWO_PI)
-    if e_th == -math.pi:
-        e_th = math.pi
-    return e_d, e_l, e_th
+    e_th = _remainder(d_th, TWO_PI)  # wrap_angle, inlined on the hot path
+    return e_d, e_l, math.pi if e_th == -math.pi else e_th
 
 
 def finite_command(v: float, w: float) -> Command:

@@ -13,21 +13,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from math import cos as _cos
-from math import exp as _exp
 from math import expm1 as _expm1
 from math import isfinite as _isfinite
-from math import remainder as _remainder
 from math import sin as _sin
 
 from neurotrack.geometry import Command, DesiredState, Pose, TrackingError, wrap_angle
 from neurotrack.neuron import shunting_zoh
 from neurotrack.trackers_base import (
-    TWO_PI,
     check_gain,
-    check_poses,
     check_step_inputs,
     finite_command,
     gains_as_floats,
+    pose_error,
 )
 
 
@@ -79,87 +76,26 @@ def neural_law(
     p: NeuralParams, vs: float, t_s: float,
     e_d: float, e_l: float, e_th: float, vd: float, wd: float, dt: float,
 ) -> tuple[float, float, float]:
-    """The float kernel of eqs 9-11 (inputs already checked).
+    """Eqs 9-11 on bare floats: the one implementation of the neural law (inputs checked).
 
-    Returns:
-        (vc [m/s], wc [rad/s], vs after dt [m/s]).
-    """
-    r = 1.0 if p.tau_s <= 0.0 else -math.expm1(-t_s / p.tau_s)
-    vdr = r * vd
-    v = vs + vdr * math.cos(e_th)
-    w = r * wd + vdr * (p.k2 * e_l + p.k3 * math.sin(e_th))
-    return v, w, shunting_zoh(vs, e_d, p.a, p.b, p.d, dt)
-
-
-def neural_step_xy(
-    p: NeuralParams, vs: float, t_s: float,
-    xc: float, yc: float, thc: float, xd: float, yd: float, thd: float,
-    vd: float, wd: float, dt: float,
-) -> tuple[float, float, float]:
-    """The whole control step on bare floats: eq 3 error, neuron, eqs 10-11 (hot path).
-
-    What :meth:`NeuralTracker.step` runs; the numbers equal :func:`neural_step`'s
-    (same operations, inlined: this is the benchmarked kernel).
+    :func:`neural_step` and :meth:`NeuralTracker.step` both run this; the batch kernel
+    (:mod:`neurotrack.batch`) is checked against it.
 
     Args:
-        p: gains. vs: neuron state [m/s]. t_s: ramp time [s].
-        xc, yc, thc: robot pose [m, m, rad]. xd, yd, thd: desired pose.
-        vd: desired speed [m/s], >= 0. wd: desired yaw rate [rad/s]. dt: period [s], > 0.
+        p: gains. vs: neuron state [m/s] at t_k. t_s: ramp time [s].
+        e_d, e_l: eq 3 errors [m]. e_th: heading error [rad] in (-pi, pi].
+        vd: desired speed before the ramp [m/s], >= 0. wd: desired yaw rate [rad/s].
+        dt: control period [s], > 0.
 
     Returns:
         (vc [m/s], wc [rad/s], vs after dt [m/s]).
-
-    Raises:
-        ValueError: non-finite input, dt <= 0, vd < 0, overflowing error or command.
     """
-    # One test on the fast path; a sum that is not finite (a bad input, or finite inputs
-    # so large that they overflow when added) takes the slow path, which names the bad
-    # input or, if there is none, lets the step go on.
-    if not _isfinite(xc + yc + thc + xd + yd + thd + vd + wd + dt) or dt <= 0.0 or vd < 0.0:
-        check_poses(Pose(xc, yc, thc), DesiredState(xd, yd, thd, vd, wd))
-        check_step_inputs(0.0, 0.0, 0.0, vd, wd, dt)
-    dx = xd - xc
-    dy = yd - yc
-    c = _cos(thc)
-    s = _sin(thc)
-    e_d = c * dx + s * dy
-    e_l = c * dy - s * dx
-    d_th = thd - thc
-    if not _isfinite(e_d + e_l + d_th) and not (
-        _isfinite(e_d) and _isfinite(e_l) and _isfinite(d_th)
-    ):
-        raise ValueError(
-            f"tracking error overflows: robot {(xc, yc, thc)} and desired {(xd, yd, thd)} "
-            "too far apart"
-        )
-    e_th = _remainder(d_th, TWO_PI)
-    if e_th == -math.pi:
-        e_th = math.pi
     tau = p.tau_s
     r = 1.0 if tau <= 0.0 else -_expm1(-t_s / tau)
     vdr = r * vd
     v = vs + vdr * _cos(e_th)
     w = r * wd + vdr * (p.k2 * e_l + p.k3 * _sin(e_th))
-    if not _isfinite(v + w) and not (_isfinite(v) and _isfinite(w)):
-        raise ValueError(f"command overflows (v={v!r}, w={w!r}): inputs out of range")
-    # shunting_zoh inlined (neuron.py documents the exact step)
-    a = p.a
-    rate = a + abs(e_d)
-    if rate == 0.0:
-        return v, w, vs
-    b = p.b
-    if e_d > 0.0:
-        v_eq = b * (e_d / rate)
-    elif e_d < 0.0:
-        v_eq = -p.d * (-e_d / rate)
-    else:
-        v_eq = 0.0
-    nxt = v_eq + (vs - v_eq) * _exp(-rate * dt)
-    if nxt > b:
-        return v, w, b
-    if nxt < -p.d:
-        return v, w, -p.d
-    return v, w, nxt
+    return v, w, shunting_zoh(vs, e_d, p.a, p.b, p.d, dt)
 
 
 def neural_step(
@@ -213,10 +149,18 @@ class NeuralTracker:
         self._t_s = 0.0
 
     def step(self, robot: Pose, desired: DesiredState, dt: float) -> Command:
-        """Command for the next ``dt`` [s] given the robot pose and the desired state."""
-        v, w, self._vs = neural_step_xy(
-            self.params, self._vs, self._t_s, robot.x, robot.y, robot.theta,
-            desired.x, desired.y, desired.theta, desired.v, desired.w, dt,
-        )
-        self._t_s += dt  # not reached if the step raised: the state is unchanged
-        return Command(v, w)
+        """Command for the next ``dt`` [s] given the robot pose and the desired state.
+
+        Raises:
+            ValueError: non-finite input, dt <= 0, vd < 0, overflowing error or command.
+        """
+        e_d, e_l, e_th = pose_error(robot, desired)
+        vd = desired.v
+        wd = desired.w
+        if not _isfinite(vd + wd + dt) or dt <= 0.0 or vd < 0.0:
+            check_step_inputs(e_d, e_l, e_th, vd, wd, dt)
+        v, w, vs = neural_law(self.params, self._vs, self._t_s, e_d, e_l, e_th, vd, wd, dt)
+        cmd = Command(v, w) if _isfinite(v + w) else finite_command(v, w)
+        self._vs = vs  # not reached if the step raised: the state is unchanged
+        self._t_s += dt
+        return cmd

@@ -19,8 +19,8 @@ from neurotrack.controllers import (
     RampState,
     backstepping_step,
     make_tracker,
+    neural_law,
     neural_step,
-    neural_step_xy,
     pure_pursuit_step,
     ramp_factor,
     tracker_gains,
@@ -303,7 +303,7 @@ def test_every_kind_has_its_name_and_gains() -> None:
     steps=st.integers(1, 5), dt=st.floats(1e-3, 1.0),
 )
 @settings(max_examples=200, deadline=None)
-def test_the_float_kernel_gives_exactly_the_tracker_commands(
+def test_the_tracker_runs_the_one_neural_law_on_the_eq_3_error(
     robot: tuple[float, float, float], desired: tuple[float, float, float, float, float],
     steps: int, dt: float,
 ) -> None:
@@ -312,15 +312,30 @@ def test_the_float_kernel_gives_exactly_the_tracker_commands(
     vs = t_s = 0.0
     for _ in range(steps):
         cmd = tracker.step(Pose(*robot), DesiredState(*desired), dt)
-        v, w, vs = neural_step_xy(p, vs, t_s, *robot, *desired, dt)
+        err = tracking_error(Pose(*robot), DesiredState(*desired))
+        v, w, vs = neural_law(p, vs, t_s, err.e_d, err.e_l, err.e_theta, *desired[3:], dt)
         t_s += dt
         assert (v, w) == (cmd.v, cmd.w)
         assert vs == tracker.state.vs
 
 
-def test_the_float_kernel_rejects_non_finite_poses() -> None:
+def test_the_tracker_names_a_non_finite_pose_and_keeps_its_state() -> None:
+    tracker = NeuralTracker()
+    tracker.step(Pose(0.0, 0.0, 0.0), DesiredState(1.0, 0.0, 0.0, 1.0, 0.0), DT)
+    before = tracker.state
     with pytest.raises(ValueError, match=r"robot\.y must be finite"):
-        neural_step_xy(NeuralParams(), 0.0, 0.0, 0.0, math.nan, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, DT)
+        tracker.step(Pose(0.0, math.nan, 0.0), DesiredState(1.0, 0.0, 0.0, 1.0, 0.0), DT)
+    assert tracker.state == before
+
+
+def test_poses_too_far_apart_raise_instead_of_corrupting_the_neuron() -> None:
+    # |dx| = |dy| = 1.7e308 is finite, but e_d = cos(pi/4) dx + sin(pi/4) dy overflows
+    # while e_l = 0: the command alone would look finite.
+    tracker = NeuralTracker()
+    with pytest.raises(ValueError, match="too far apart"):
+        tracker.step(Pose(-0.85e308, -0.85e308, math.pi / 4),
+                     DesiredState(0.85e308, 0.85e308, 0.0, 1.0, 0.0), DT)
+    assert tracker.state == NeuralState()
 
 
 def test_gains_given_as_ints_or_numpy_scalars_are_stored_as_floats() -> None:
