@@ -81,7 +81,7 @@ def test_two_half_steps_equal_one_full_step_because_the_step_is_exact(
 def test_vs_stays_in_minus_d_b_for_any_error_and_control_period(
     vs0: float, errors: list[float], dts: list[float], a: float, b: float, d: float
 ) -> None:
-    vs = -d + vs0 * (b + d)  # anywhere in [-D, B]
+    vs = min(b, -d + vs0 * (b + d))  # anywhere in [-D, B]; -d + (b + d) can round above b
     for k, e in enumerate(errors):
         vs = shunting_zoh(vs, e, a, b, d, dts[k % len(dts)])
         assert -d <= vs <= b

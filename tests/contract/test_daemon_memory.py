@@ -1,0 +1,330 @@
+"""The whole daemon, in process, against a unicycle rover on the memory transport.
+
+The fake vehicle implements our own interface (MemoryVehicle): it integrates the
+commands the daemon sends with an ideal unicycle, sends its pose at 50 Hz and a
+heartbeat at 2 Hz, on the daemon's (accelerated) clock.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import logging
+import math
+import time
+from collections.abc import AsyncIterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+from neurotrack.service.clock import MonotonicClock
+from neurotrack.service.config import Config, load_config
+from neurotrack.service.control.safety import State
+from neurotrack.service.daemon import Daemon, build_control
+from neurotrack.service.errors import InitializationError
+from neurotrack.service.mission.model import Mission, build_mission
+from neurotrack.service.mission.protocol import MissionItem
+from neurotrack.service.mission.store import MissionStore
+from neurotrack.service.transports.memory import MemoryVehicle
+
+from neurotrack.geometry import Command, Pose
+from neurotrack.waypoints import WaypointPath
+
+SPEEDUP = 8.0
+POSE_PERIOD_S = 0.02
+_names = itertools.count()
+
+
+@dataclass
+class FakeRover:
+    """An ideal unicycle driven by the daemon's last command."""
+
+    vehicle: MemoryVehicle
+    x: float = 0.0
+    y: float = 0.0
+    theta: float = 0.0
+    guided: bool = True
+    armed: bool = True
+    send_poses: bool = True
+    pose_offset: tuple[float, float] = (0.0, 0.0)
+    trace: list[tuple[float, float, float, float]] = field(default_factory=list)
+
+    async def run(self, clock: MonotonicClock, stop: asyncio.Event) -> None:
+        t = clock.now()
+        next_status = t
+        for _ in range(1_000_000):
+            if stop.is_set():
+                return
+            await clock.sleep_until(t + POSE_PERIOD_S)
+            now = clock.now()
+            cmd = self.vehicle.last_command if (self.guided and self.armed) else None
+            v, w = (cmd.v, cmd.w) if cmd is not None else (0.0, 0.0)
+            dt = now - t
+            self.x += v * math.cos(self.theta) * dt
+            self.y += v * math.sin(self.theta) * dt
+            self.theta = math.remainder(self.theta + w * dt, 2 * math.pi)
+            t = now
+            self.trace.append((now, self.x, self.y, v))
+            if self.send_poses:
+                dx, dy = self.pose_offset
+                self.vehicle.send_pose(Pose(self.x + dx, self.y + dy, self.theta))
+            if now >= next_status:
+                self.vehicle.send_status(guided=self.guided, armed=self.armed)
+                next_status = now + 0.5
+
+
+def _config(tmp_path: Path, name: str, **overrides: object) -> Config:
+    base: dict[str, object] = {
+        "link.url": f"memory:{name}", "link.gcs_url": None, "loop.speedup": SPEEDUP,
+        "storage.state_dir": str(tmp_path / "state"),
+    }
+    base.update(overrides)
+    return load_config(None, base)
+
+
+def _mission(points_enu: list[tuple[float, float]]) -> Mission:
+    """A local-frame mission (MAV_FRAME_LOCAL_NED items: x north, y east)."""
+    items = [MissionItem(seq=i, frame=1, command=16, x=north, y=east)
+             for i, (east, north) in enumerate(points_enu)]
+    return build_mission(items, None, 1e4)
+
+
+def _store_mission(config: Config, points: list[tuple[float, float]]) -> None:
+    MissionStore(config.storage.mission_path).save(_mission(points))
+
+
+@dataclass
+class Harness:
+    daemon: Daemon
+    rover: FakeRover
+    clock: MonotonicClock
+    stop: asyncio.Event
+    task: asyncio.Task[int]
+
+    async def wait_for(self, predicate: object, timeout_s: float) -> None:
+        """Poll a condition with a real-time deadline."""
+        assert callable(predicate)
+        async with asyncio.timeout(timeout_s):
+            while not predicate():
+                if self.task.done():
+                    raise AssertionError(f"daemon ended early: {self.task.result()}")
+                await asyncio.sleep(0.01)
+
+
+@pytest.fixture
+async def harness(tmp_path: Path, request: pytest.FixtureRequest) -> AsyncIterator[Harness]:
+    name = f"test-{next(_names)}"
+    points = getattr(request, "param", [(3.0, 0.0), (3.0, 3.0), (0.0, 3.0)])
+    config = _config(tmp_path, name)
+    if points:
+        _store_mission(config, points)
+    clock = MonotonicClock(SPEEDUP)
+    rover = FakeRover(MemoryVehicle(name, clock))
+    daemon = Daemon(config, clock)
+    stop = asyncio.Event()
+    rover_stop = asyncio.Event()
+    rover_task = asyncio.create_task(rover.run(clock, rover_stop))
+    task = asyncio.create_task(daemon.run(stop))
+    yield Harness(daemon, rover, clock, stop, task)
+    stop.set()
+    rover_stop.set()
+    await asyncio.wait_for(task, 5.0)
+    await asyncio.wait_for(rover_task, 5.0)
+
+
+def _limits_hold(daemon: Daemon, rover: FakeRover) -> None:
+    lim = daemon.config.limits
+    cmds = rover.vehicle.commands
+    assert cmds, "no commands were sent"
+    for _, cmd in cmds:
+        assert math.isfinite(cmd.v)
+        assert math.isfinite(cmd.w)
+        assert abs(cmd.v) <= lim.max_speed_mps + 1e-9
+        assert abs(cmd.w) <= lim.max_yaw_rate_rad_s + 1e-9
+
+
+def _no_jumps(daemon: Daemon, stamped: list[tuple[float, Command]]) -> None:
+    """Between consecutive commands, v and w change no faster than the limits allow.
+
+    The guard limits the change per tick to accel * (ticks elapsed * period). The
+    stamps are taken at send time: tick start (jitter < one period) plus the tick's
+    compute time, which the 8x clock magnifies; hence two periods of slack.
+    """
+    lim, period = daemon.config.limits, 1.0 / daemon.config.loop.rate_hz
+    for (ta, a), (tb, b) in itertools.pairwise(stamped):
+        slack_s = tb - ta + 2 * period
+        assert abs(b.v - a.v) <= lim.max_accel_mps2 * slack_s + 1e-9, (ta, a, tb, b)
+        assert abs(b.w - a.w) <= lim.max_yaw_accel_rad_s2 * slack_s + 1e-9, (ta, a, tb, b)
+
+
+async def test_stored_mission_is_driven_to_the_end_and_the_rover_holds_there(
+        harness: Harness) -> None:
+    h = harness
+    await h.wait_for(lambda: h.daemon.state is State.TRACKING, 10.0)
+    await h.wait_for(lambda: h.daemon.state is State.HOLDING, 40.0)
+    assert h.daemon.control.safety.reason == "mission complete"
+    assert math.hypot(h.rover.x - 0.0, h.rover.y - 3.0) < 0.3
+    for wx, wy in [(3.0, 0.0), (3.0, 3.0), (0.0, 3.0)]:
+        closest = min(math.hypot(x - wx, y - wy) for _, x, y, _ in h.rover.trace)
+        assert closest < 0.5, f"passed waypoint ({wx}, {wy}) at {closest:.2f} m"
+    _limits_hold(h.daemon, h.rover)
+    first_moving = next(c for _, c in h.rover.vehicle.commands if c.v != 0.0)
+    assert abs(first_moving.v) < 0.05, "the first command must start from rest"
+
+
+async def test_stale_pose_brings_the_rover_to_a_stop_and_it_resumes_from_rest(
+        harness: Harness) -> None:
+    h = harness
+    await h.wait_for(lambda: h.daemon.state is State.TRACKING, 10.0)
+    await h.wait_for(lambda: h.rover.vehicle.last_command is not None
+                     and h.rover.vehicle.last_command.v > 0.3, 10.0)
+    h.rover.send_poses = False
+    lost_at = h.clock.now()
+    await h.wait_for(lambda: h.daemon.state is State.HOLDING, 10.0)
+    stopped = [t for t, c in h.rover.vehicle.commands if t > lost_at and c.v == 0.0]
+    lim = h.daemon.config.limits
+    assert stopped[0] - lost_at <= (h.daemon.config.safety.pose_timeout_s
+                                    + lim.max_speed_mps / lim.max_accel_mps2 + 0.2)
+    resumed_at = h.clock.now()
+    h.rover.send_poses = True
+    await h.wait_for(lambda: h.daemon.state is State.TRACKING, 10.0)
+    await h.wait_for(lambda: h.clock.now() > resumed_at + 1.0, 10.0)
+    after = [(t, c) for t, c in h.rover.vehicle.commands if t > resumed_at]
+    first_moving = next(c for _, c in after if c.v != 0.0)
+    assert first_moving.v < 0.05, "resume must start from rest"
+    _no_jumps(h.daemon, after)
+
+
+async def test_leaving_guided_stops_commanding_motion_at_once_and_goes_idle(
+        harness: Harness) -> None:
+    h = harness
+    await h.wait_for(lambda: h.rover.vehicle.last_command is not None
+                     and h.rover.vehicle.last_command.v > 0.3, 15.0)
+    h.rover.guided = False
+    await h.wait_for(lambda: h.daemon.state is State.IDLE, 5.0)
+    left_at = h.clock.now()
+    await h.wait_for(lambda: h.clock.now() > left_at + 0.5, 5.0)
+    later = [c for t, c in h.rover.vehicle.commands if t > left_at]
+    assert later
+    assert all(c.v == 0.0 and c.w == 0.0 for c in later)
+    assert h.daemon.control.safety.reason == "vehicle in MANUAL, not GUIDED"
+    assert h.rover.vehicle.channel.engage_requests == 0, "never re-engages without auto_engage"
+
+
+async def test_pose_jump_is_rejected_counted_and_stops_the_rover(harness: Harness) -> None:
+    h = harness
+    await h.wait_for(lambda: h.rover.vehicle.last_command is not None
+                     and h.rover.vehicle.last_command.v > 0.3, 15.0)
+    h.rover.pose_offset = (5.0, 0.0)
+    await h.wait_for(lambda: h.daemon.state is State.HOLDING, 10.0)
+    assert h.daemon.rejected_poses > 0
+    assert "jumped" in (h.daemon.control.safety.reason or "")
+
+
+async def test_stop_event_streams_zero_setpoints_and_returns_zero_quickly(
+        harness: Harness) -> None:
+    h = harness
+    await h.wait_for(lambda: h.rover.vehicle.last_command is not None
+                     and h.rover.vehicle.last_command.v > 0.3, 15.0)
+    loop = asyncio.get_running_loop()
+    began = loop.time()
+    h.stop.set()
+    status = await asyncio.wait_for(h.task, 2.0)
+    assert status == 0
+    assert loop.time() - began < 1.0
+    tail = h.rover.vehicle.commands[-3:]
+    assert all(c.v == 0.0 and c.w == 0.0 for _, c in tail)
+
+
+@pytest.mark.parametrize("harness", [[]], indirect=True)
+async def test_new_mission_while_tracking_takes_over_without_a_jump(harness: Harness) -> None:
+    h = harness
+    await h.wait_for(h.daemon.ready.is_set, 10.0)
+    assert h.daemon.state is State.IDLE
+    first = _mission([(6.0, 0.0)])
+    h.daemon._on_mission(first)
+    await h.wait_for(lambda: h.rover.vehicle.last_command is not None
+                     and h.rover.vehicle.last_command.v > 0.5, 15.0)
+    switch_at = h.clock.now()
+    second = _mission([(h.rover.x + 2.0, 2.0), (h.rover.x + 2.0, 5.0)])
+    h.daemon._on_mission(second)
+    await h.wait_for(lambda: h.clock.now() > switch_at + 1.0, 5.0)
+    around = [(t, c) for t, c in h.rover.vehicle.commands if switch_at - 0.5 < t < switch_at + 1]
+    _no_jumps(h.daemon, around)
+    assert min(c.v for _, c in around) > 0.2, "the takeover must not stop the rover"
+    assert h.daemon.state is State.TRACKING
+
+
+async def test_a_corrupt_mission_store_stops_start_up_naming_the_file(tmp_path: Path) -> None:
+    config = _config(tmp_path, f"test-{next(_names)}")
+    config.storage.mission_path.parent.mkdir(parents=True)
+    config.storage.mission_path.write_text("{not json")
+    daemon = Daemon(config, MonotonicClock(SPEEDUP))
+    with pytest.raises(InitializationError, match=r"mission\.json"):
+        await daemon.run(asyncio.Event())
+    assert not daemon.transport.is_open, "the link must not be opened with a bad store"
+
+
+@pytest.mark.parametrize("kind", ["backstepping", "pure_pursuit"])
+async def test_the_configured_controller_drives_the_mission(tmp_path: Path, kind: str) -> None:
+    name = f"test-{next(_names)}"
+    config = _config(tmp_path, name, **{"controller.type": kind})
+    _store_mission(config, [(3.0, 0.0), (3.0, 2.0)])
+    clock = MonotonicClock(SPEEDUP)
+    rover = FakeRover(MemoryVehicle(name, clock))
+    daemon = Daemon(config, clock)
+    assert daemon.control.tracker.name == kind
+    stop, rover_stop = asyncio.Event(), asyncio.Event()
+    rover_task = asyncio.create_task(rover.run(clock, rover_stop))
+    task = asyncio.create_task(daemon.run(stop))
+    h = Harness(daemon, rover, clock, stop, task)
+    try:
+        await h.wait_for(lambda: daemon.state is State.HOLDING, 30.0)
+        assert daemon.control.safety.reason == "mission complete"
+        assert math.hypot(rover.x - 3.0, rover.y - 2.0) < 0.3
+        _limits_hold(daemon, rover)
+    finally:
+        stop.set()
+        rover_stop.set()
+        await asyncio.wait_for(task, 5.0)
+        await asyncio.wait_for(rover_task, 5.0)
+
+
+async def test_a_long_mission_starts_without_a_stale_pose_stop(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    # Building this path takes far longer than the pose timeout in clock time (checked
+    # below); built inside a tick, it made the next tick see a stale pose and stop.
+    points = [(2.0 + 2.0 * i, 0.8 * (i % 2)) for i in range(2000)]
+    name = f"test-{next(_names)}"
+    speedup = 4.0  # not SPEEDUP: an overloaded machine must not make the poses stale
+    config = _config(tmp_path, name, **{"loop.speedup": speedup})
+    _store_mission(config, points)
+    began = time.perf_counter()
+    WaypointPath.build([(0.0, 0.0), *points], build_control(config).path_limits)
+    build_clock_s = (time.perf_counter() - began) * speedup
+    assert build_clock_s > config.safety.pose_timeout_s, "the test needs a slower build"
+    caplog.set_level(logging.INFO, logger="neurotrack.daemon")
+    clock = MonotonicClock(speedup)
+    rover = FakeRover(MemoryVehicle(name, clock))
+    daemon = Daemon(config, clock)
+    stop, rover_stop = asyncio.Event(), asyncio.Event()
+    rover_task = asyncio.create_task(rover.run(clock, rover_stop))
+    task = asyncio.create_task(daemon.run(stop))
+    h = Harness(daemon, rover, clock, stop, task)
+    try:
+        await h.wait_for(lambda: rover.x > 2.0, 30.0)  # started, and 2 m down the path
+        assert daemon.state is State.TRACKING
+        states = [r.getMessage() for r in caplog.records if "event=state" in r.getMessage()]
+        assert states, "no state changes were logged"
+        assert not [s for s in states if "new=stopping" in s], states
+        assert daemon.control.path_builds == 1
+        # Setpoints kept streaming while the path was built (a worker thread shares
+        # the GIL, so ticks may slip by a switch interval, 5 ms real = 20 ms here).
+        stamps = [t for t, _ in rover.vehicle.commands]
+        assert max(b - a for a, b in itertools.pairwise(stamps)) < 0.5 * build_clock_s
+        assert max(b - a for a, b in itertools.pairwise(stamps)) < config.safety.pose_timeout_s
+    finally:
+        stop.set()
+        rover_stop.set()
+        await asyncio.wait_for(task, 5.0)
+        await asyncio.wait_for(rover_task, 5.0)
