@@ -1,8 +1,35 @@
-"""Shared test fixtures."""
+"""Shared test fixtures, and the tier markers.
+
+A test's tier is the folder it lives in, and each folder gives its tests the marker
+of the same name, so ``pytest -m unit``, ``-m contract`` and ``-m sitl`` select
+exactly the files under tests/unit, tests/contract and tests/sitl:
+
+* ``unit``: pure and on a fake clock: no sockets, no child processes, no real
+  clock or ``asyncio.sleep`` on real time, no files outside ``tmp_path`` except
+  reading the repository's own files;
+* ``contract``: one part against one real peer in this process: real sockets
+  (UDP, TCP, AF_UNIX, a pty), the real clock;
+* ``sitl``: real processes: the daemon against the simulator, the CLIs, and the
+  tools they meet (systemd-analyze).
+"""
 
 from __future__ import annotations
 
 import os
+from pathlib import Path
+
+import pytest
 
 # MAVLink 2 everywhere (signing needs it); must be set before pymavlink.mavutil is imported.
 os.environ.setdefault("MAVLINK20", "1")
+
+TIERS = ("unit", "contract", "sitl")
+_TESTS = Path(__file__).resolve().parent
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark every test with its tier: the first folder under tests/."""
+    for item in items:
+        parts = item.path.resolve().relative_to(_TESTS).parts
+        if len(parts) > 1 and parts[0] in TIERS:
+            item.add_marker(parts[0])

@@ -1,5 +1,8 @@
 """MAVLink-specific claims of the MAVLink transport, against an ArduPilot-like peer.
 
+(The stream-rate monitor alone, on fake time: tests/unit/test_mavlink_streams.py; the
+transport against the real simulator: tests/sitl/test_mavlink_transport_sim.py.)
+
 The peer (:class:`FakeAutopilot`) is a pymavlink ``mavutil`` connection on the
 test side, so every field checked here is what a real autopilot would decode.
 """
@@ -9,16 +12,13 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-import sys
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable
-from pathlib import Path
 from typing import Any
 
 import pytest
 from neurotrack.service.clock import MonotonicClock
 from neurotrack.service.mavlink.engage import EngageRefusedError
-from neurotrack.service.mavlink.streams import StreamRateMonitor
 from neurotrack.service.mavlink.transport import MavlinkTransport
 from neurotrack.service.transports.base import (
     GlobalOrigin,
@@ -28,10 +28,6 @@ from neurotrack.service.transports.base import (
     TransportError,
     VehicleStatus,
 )
-from neurotrack.sim.clock import ScaledClock
-from neurotrack.sim.faults import Fault, FaultSchedule
-from neurotrack.sim.mavlink_vehicle import VehicleConfig
-from neurotrack.sim.runner import SimOptions, Simulator
 
 from neurotrack.geometry import Command, Pose
 from tests.contract.test_transport_contract import FakeAutopilot, mavlink, mavlink_options, mavutil
@@ -90,53 +86,6 @@ async def first(transport: MavlinkTransport, kind: type[Any], timeout_s: float =
             event = await transport.recv()
             if isinstance(event, kind):
                 return event
-
-
-# ------------------------------------------------ the rate monitor, on fake time
-
-
-def feed(monitor: StreamRateMonitor, msg_id: int, rate_hz: float, t0: float, t1: float) -> None:
-    n = int((t1 - t0) * rate_hz)
-    for i in range(n):
-        monitor.note(msg_id, t0 + i / rate_hz)
-
-
-def test_monitor_asks_nothing_before_it_is_started_and_everything_when_forced() -> None:
-    monitor = StreamRateMonitor([LPN, ATT], rate_hz=50.0)
-    assert monitor.poll(100.0) == []
-    monitor.force(100.0)
-    assert monitor.poll(100.0) == [LPN, ATT]
-    assert monitor.poll(100.01) == []
-
-
-def test_monitor_is_content_with_the_rate_it_asked_for() -> None:
-    monitor = StreamRateMonitor([LPN], rate_hz=50.0, rerequest_interval_s=2.0)
-    monitor.force(0.0)
-    monitor.poll(0.0)
-    feed(monitor, LPN, 50.0, 0.0, 30.0)
-    assert all(monitor.poll(t) == [] for t in (3.0, 10.0, 29.9))
-    assert monitor.observed_rate_hz(LPN, 29.9) == pytest.approx(50.0, rel=0.05)
-
-
-def test_monitor_re_requests_a_slow_stream_only_after_the_request_had_time_to_act() -> None:
-    monitor = StreamRateMonitor([LPN], rate_hz=50.0, rerequest_interval_s=2.0)  # window 1 s
-    monitor.force(0.0)
-    monitor.poll(0.0)
-    feed(monitor, LPN, 1.0, 0.0, 10.0)  # the vehicle stays at its default 1 Hz
-    assert monitor.poll(2.9) == []  # 2 s to act + a 1 s window not yet over
-    assert monitor.poll(3.0) == [LPN]
-    assert monitor.poll(5.9) == []  # and not again before another 2 s + 1 s
-    assert monitor.poll(6.0) == [LPN]
-
-
-def test_monitor_tolerates_a_rate_just_above_the_fraction() -> None:
-    monitor = StreamRateMonitor([LPN], rate_hz=20.0, min_fraction=0.5)
-    monitor.force(0.0)
-    monitor.poll(0.0)
-    feed(monitor, LPN, 12.0, 0.0, 10.0)
-    assert monitor.poll(9.0) == []
-    feed(monitor, LPN, 8.0, 10.0, 20.0)
-    assert monitor.poll(19.0) == [LPN]
 
 
 # ------------------------------------------------------------------ stream rates
@@ -416,120 +365,6 @@ async def test_auto_engage_gives_up_when_the_pilot_leaves_guided_during_the_atte
     assert len(peer.commands_long(mavlink.MAV_CMD_DO_SET_MODE)) == mode_sets
     assert len(peer.commands_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)) == arms
     assert (peer.mode, peer.armed) == (0, False)
-
-
-# ------------------------------------------------------------ the real simulator
-
-
-@pytest.mark.sitl
-async def test_against_the_simulator_a_pilot_switch_to_manual_ends_engagement_for_good() -> None:
-    # The simulated vehicle refuses arming (EKF start-up) while the transport retries;
-    # at t = 4 s the pilot switches to MANUAL. The vehicle must stay in MANUAL.
-    speedup = 2.0
-    transport = MavlinkTransport(mavlink_options(auto_engage=True, engage_retry_s=0.3))
-    opening = asyncio.create_task(transport.open())
-    await wait_for(lambda: transport.link.local_port is not None)
-    vehicle = VehicleConfig(url=f"udpout:127.0.0.1:{transport.link.local_port}",
-                            arm_delay_s=100.0)
-    takeover = FaultSchedule((Fault("mode_change", at_s=4.0, mode="MANUAL"),))
-    sim = Simulator(SimOptions(vehicle=vehicle, faults=takeover, speedup=speedup),
-                    ScaledClock(speedup))
-    stop = asyncio.Event()
-    running = asyncio.create_task(sim.run(stop))
-    try:
-        await asyncio.wait_for(opening, 30.0)
-        with pytest.raises(EngageRefusedError, match="left GUIDED for MANUAL"):
-            await asyncio.wait_for(transport.engage(), 30.0)
-        assert sim.clock.now() >= 4.0
-        assert transport.counters.extra["commands_refused"] >= 1  # it was retrying arming
-        await asyncio.sleep(3.0 * 0.3)  # three retry periods
-        assert sim.plant.mode == "MANUAL"
-        assert not sim.plant.armed
-    finally:
-        stop.set()
-        await asyncio.wait_for(running, 10.0)
-        await transport.close()
-
-
-@pytest.mark.sitl
-async def test_against_the_simulator_engage_outlasts_arm_refusals_and_left_turns_left() -> None:
-    transport = MavlinkTransport(mavlink_options(auto_engage=True, engage_retry_s=0.5))
-    opening = asyncio.create_task(transport.open())
-    await wait_for(lambda: transport.link.local_port is not None)
-    sim = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "neurotrack", "sim", "--mavlink",
-        f"udpout:127.0.0.1:{transport.link.local_port}", "--arm-delay", "1.5",
-        "--start", "1,2,0.5", stdout=asyncio.subprocess.DEVNULL,
-        stderr=asyncio.subprocess.PIPE,
-    )
-    latest: list[Pose] = []
-
-    async def track() -> None:
-        while True:
-            event = await transport.recv()
-            if isinstance(event, PoseSample):
-                latest.append(event.pose)
-
-    tracker = asyncio.create_task(track())
-    try:
-        await asyncio.wait_for(opening, 30.0)
-        await asyncio.wait_for(transport.engage(), 60.0)
-        assert transport.counters.extra["commands_refused"] >= 1  # arming refused at first
-        await wait_for(lambda: bool(latest), what="a pose")
-        start = latest[-1]
-        for _ in range(40):  # 2 s of v = 0.5 m/s, w = +0.4 rad/s (left, counter-clockwise)
-            await transport.send(Command(0.5, 0.4))
-            await asyncio.sleep(0.05)
-        end = latest[-1]
-    finally:
-        tracker.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await tracker
-        await transport.close()
-        sim.terminate()
-        await asyncio.wait_for(sim.communicate(), 30.0)
-    turned = math.remainder(end.theta - start.theta, 2 * math.pi)
-    assert 0.3 < turned < 1.2  # ~0.8 rad commanded; the simulated actuators lag
-    ahead = (end.x - start.x) * math.cos(start.theta) + (end.y - start.y) * math.sin(start.theta)
-    assert ahead > 0.3  # it drove forward, not backward
-
-
-@pytest.mark.sitl
-async def test_against_the_simulator_pose_rate_recovers_after_a_reboot(tmp_path: Path) -> None:
-    faults = tmp_path / "faults.yaml"
-    faults.write_text("faults:\n  - {fault: reboot, at_s: 3.0, downtime_s: 1.0}\n")
-    transport = MavlinkTransport(mavlink_options(stream_rate_hz=20.0))
-    opening = asyncio.create_task(transport.open())
-    await wait_for(lambda: transport.link.local_port is not None)
-    sim = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "neurotrack", "sim", "--mavlink",
-        f"udpout:127.0.0.1:{transport.link.local_port}", "--faults", str(faults),
-        stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.PIPE,
-    )
-    stamps: list[float] = []
-
-    async def track() -> None:
-        while True:
-            event = await transport.recv()
-            if isinstance(event, PoseSample):
-                stamps.append(event.stamp_s)
-
-    tracker = asyncio.create_task(track())
-    try:
-        await asyncio.wait_for(opening, 30.0)
-        await wait_for(lambda: transport.counters.extra.get("autopilot_reboots", 0) >= 1,
-                       20.0, "the reboot to be noticed")
-        rebooted_s = time.monotonic()
-        await asyncio.sleep(2.5)
-    finally:
-        tracker.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await tracker
-        await transport.close()
-        sim.terminate()
-        await asyncio.wait_for(sim.communicate(), 30.0)
-    recent = [t for t in stamps if t > rebooted_s + 1.0]  # the last 1.5 s
-    assert len(recent) / 1.5 > 15.0  # back near 20 Hz, not the 1 Hz a rebooted vehicle sends
 
 
 @pytest.mark.parametrize(

@@ -42,7 +42,6 @@ STARTUP_TIMEOUT_S = 30.0  # real seconds for a process to come up on a loaded ma
 MAV_FRAME_LOCAL_NED = 1
 MAV_CMD_NAV_WAYPOINT = 16
 
-pytestmark = pytest.mark.sitl
 
 
 def free_udp_port() -> int:
@@ -259,12 +258,3 @@ def sitl(tmp_path: Path) -> Iterator[Sitl]:
     finally:
         rig.close()
 
-
-_SITL_DIR = Path(__file__).resolve().parent
-
-
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Everything in tests/sitl is the end-to-end tier: `pytest -m sitl` selects it all."""
-    for item in items:
-        if _SITL_DIR in item.path.resolve().parents:
-            item.add_marker(pytest.mark.sitl)

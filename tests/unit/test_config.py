@@ -1,15 +1,12 @@
-"""Configuration: every kind of problem is reported with its dotted key, exit status 2,
-before any link is touched."""
+"""Configuration: every kind of problem is reported with its dotted key, exit status 2.
+
+That no link is touched first is checked against a real socket in
+tests/contract/test_config_startup.py; the real process in tests/sitl/test_config_process.py."""
 
 from __future__ import annotations
 
 import dataclasses
-import os
 import re
-import socket
-import subprocess
-import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -21,16 +18,6 @@ from neurotrack.service.transports.registry import BACKENDS, load_backend, parse
 ROOT = Path(__file__).resolve().parents[2]
 
 
-@pytest.fixture
-def listener() -> Iterator[socket.socket]:
-    """A UDP socket the daemon's link would talk to, if it were (wrongly) opened."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    sock.setblocking(False)
-    yield sock
-    sock.close()
-
-
 def _write(tmp_path: Path, text: str) -> Path:
     path = tmp_path / "neurotrack.yaml"
     path.write_text(text)
@@ -40,50 +27,6 @@ def _write(tmp_path: Path, text: str) -> Path:
 def _run(path: Path, capsys: pytest.CaptureFixture[str], *extra: str) -> tuple[int, str]:
     status = run_cli.main("run", ["--config", str(path), *extra])
     return status, capsys.readouterr().err
-
-
-def _link_untouched(sock: socket.socket) -> bool:
-    try:
-        sock.recv(4096)
-    except BlockingIOError:
-        return True
-    return False
-
-
-CASES = {
-    "wrong type": ("loop:\n  rate_hz: fast\n", "loop.rate_hz", "must be a number"),
-    "out of range": ("loop:\n  rate_hz: 500\n", "loop.rate_hz", "must be <= 200"),
-    "gain out of range": ("controller:\n  k2: -1\n", "controller.k2", "must be > 0, got -1"),
-    "unknown key": ("safety:\n  pose_timeout: 0.3\n", "safety.pose_timeout",
-                    "did you mean 'pose_timeout_s'"),
-    "unknown section": ("limit:\n  max_speed_mps: 1\n", "limit", "did you mean 'limits'"),
-    "unknown gain": ("controller:\n  type: backstepping\n  k2: 1\n", "controller.k2",
-                     "unknown gain"),
-    "unknown controller": ("controller:\n  type: neuronal\n", "controller.type",
-                           "did you mean 'neural'"),
-    "bad gcs url": ("link:\n  gcs_url: udpin:127.0.0.1:99999\n", "link.gcs_url",
-                    "port must be an integer in 1..65535"),
-    "bad scheme": ("link:\n  gcs_url: http://x\n", "link.gcs_url", "unknown link scheme"),
-    "not a mapping": ("loop: 5\n", "loop", "must be a mapping"),
-    "cruise above top speed": ("path:\n  cruise_speed_mps: 2\n", "path.cruise_speed_mps",
-                               "<= limits.max_speed_mps"),
-}
-
-
-@pytest.mark.parametrize("case", CASES.values(), ids=list(CASES))
-def test_each_kind_of_bad_setting_exits_2_naming_the_key_before_any_link_is_opened(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str], listener: socket.socket,
-        case: tuple[str, str, str]) -> None:
-    text, key, message = case
-    port = listener.getsockname()[1]
-    path = _write(tmp_path, f"link:\n  url: udpout:127.0.0.1:{port}\n" + text
-                  if not text.startswith("link:") else
-                  text.replace("link:\n", f"link:\n  url: udpout:127.0.0.1:{port}\n"))
-    status, err = _run(path, capsys, "--state-dir", str(tmp_path))
-    assert status == 2
-    assert f"{key}: " in err
-    assert message in err
-    assert _link_untouched(listener)
 
 
 def test_a_missing_file_exits_2_naming_the_file(tmp_path: Path,
@@ -181,15 +124,6 @@ def test_the_shipped_config_is_valid_and_documents_every_key() -> None:
         for f in dataclasses.fields(cls):
             if f.name != "gains":
                 assert f"  {f.name}:" in text, f"{section}.{f.name} is not documented"
-
-
-def test_the_real_process_exits_2_on_a_bad_config(tmp_path: Path) -> None:
-    path = _write(tmp_path, "loop:\n  rate_hz: -3\n")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run([sys.executable, "-m", "neurotrack", "run", "--config", str(path)],
-                          capture_output=True, text=True, timeout=60, env=env, check=False)
-    assert proc.returncode == 2
-    assert "loop.rate_hz: must be >= 10 Hz, got -3" in proc.stderr
 
 
 # ------------------------------------------------------------- link URLs and backends

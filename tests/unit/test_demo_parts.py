@@ -1,27 +1,22 @@
-"""The demo's parts on their own: the accuracy check, the mission reader, the process
-group that always stops its children, and the telemetry watcher."""
+"""The demo's parts on their own: the accuracy check, the mission reader, the exit
+verdict and the status line. (The process group runs real children in
+tests/sitl/test_demo_procs.py; the telemetry watcher meets UDP in
+tests/contract/test_demo_watcher.py.)"""
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from neurotrack.sim import demo_check
-from neurotrack.sim.demo_procs import Child, ChildGroup, free_udp_port
-from neurotrack.sim.demo_progress import Telemetry, TelemetryWatcher, progress_bar, status_line
+from neurotrack.sim.demo_progress import Telemetry, progress_bar, status_line
 from neurotrack.sim.logfiles import GROUNDTRUTH_COLUMNS, LogTable, read_log
 from neurotrack.sim.mission_file import MissionFileError, read_local_waypoints
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # MAVLINK20 must be set before this import
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILTIN_MISSION = ROOT / "sim" / "data" / "demo_mission.waypoints"
@@ -103,141 +98,12 @@ def test_mission_reader_names_the_line_of_an_item_it_cannot_use(tmp_path: Path) 
         read_local_waypoints(path)
 
 
-def _sleeper(tmp_path: Path, name: str, ignore_term: bool = False) -> Child:
-    code = "import signal, time\n"
-    if ignore_term:
-        code += "signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
-    code += "print('ready', flush=True)\ntime.sleep(60)\n"
-    return Child(name, [sys.executable, "-c", code], tmp_path / f"{name}.log")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
-def _wait_ready(child: Child, timeout_s: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    # The log's first line is the command (which contains the word): match a whole line.
-    while "ready" not in child.tail().splitlines() and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert "ready" in child.tail().splitlines()
-
-
-def test_child_group_stops_every_child_even_when_the_block_raises(tmp_path: Path) -> None:
-    group = ChildGroup()
-    started: list[Child] = []
-
-    def run() -> None:
-        with group:
-            started.append(group.start(_sleeper(tmp_path, "a")))
-            started.append(group.start(_sleeper(tmp_path, "b")))
-            raise RuntimeError("boom")
-
-    with pytest.raises(RuntimeError, match="boom"):
-        run()
-    a, b = started
-    # Plain sleepers do not handle SIGTERM: they die of it, and the group says so.
-    assert group.exit_statuses == {"a": -signal.SIGTERM, "b": -signal.SIGTERM}
-    assert a.poll() is not None
-    assert b.poll() is not None
-    assert not any(_alive(pid) for pid in group.pids())
-
-
 def test_the_demo_fails_when_the_daemon_or_simulator_did_not_exit_cleanly() -> None:
     from neurotrack.sim.demo import _stop_failure
 
     assert _stop_failure({"daemon": 0, "simulator": 0, "upload": 0}) is None
     assert "daemon exited with status -9" in str(_stop_failure({"daemon": -9, "simulator": 0}))
     assert "simulator exited with status 1" in str(_stop_failure({"daemon": 0, "simulator": 1}))
-
-
-def test_a_child_that_ignores_sigterm_is_killed_after_the_grace_period(tmp_path: Path) -> None:
-    child = _sleeper(tmp_path, "stubborn", ignore_term=True)
-    child.start()
-    _wait_ready(child)
-    started = time.monotonic()
-    assert child.stop(grace_s=0.5) == -signal.SIGKILL
-    assert time.monotonic() - started < 10.0
-
-
-def test_children_die_with_a_parent_killed_by_sigkill(tmp_path: Path) -> None:
-    parent_code = (
-        "import sys, time\n"
-        "from pathlib import Path\n"
-        "from neurotrack.sim.demo_procs import Child\n"
-        f"c = Child('orphan', [sys.executable, '-c', 'import time; time.sleep(60)'], "
-        f"Path({str(tmp_path / 'orphan.log')!r}))\n"
-        "c.start()\n"
-        "print(c.pid, flush=True)\n"
-        "time.sleep(60)\n"
-    )
-    with subprocess.Popen([sys.executable, "-c", parent_code], stdout=subprocess.PIPE,
-                          text=True) as parent:
-        assert parent.stdout is not None
-        orphan_pid = int(parent.stdout.readline())
-        try:
-            assert _alive(orphan_pid)
-            parent.kill()
-            parent.wait(timeout=10)
-            deadline = time.monotonic() + 10.0
-            while _alive(orphan_pid) and time.monotonic() < deadline:
-                time.sleep(0.05)
-            assert not _alive(orphan_pid)
-        finally:
-            parent.kill()
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(orphan_pid, signal.SIGKILL)
-
-
-def test_free_udp_ports_are_bindable() -> None:
-    import socket
-
-    port = free_udp_port()
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", port))
-
-
-def test_watcher_keeps_the_daemons_values_and_ignores_other_senders() -> None:
-    port = free_udp_port()
-    daemon = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1,
-                                        source_component=191)
-    watcher = TelemetryWatcher(f"udpout:127.0.0.1:{port}")
-    watcher.open()
-    # The autopilot (1, 1) is not the daemon (1, 191): its values must not count.
-    stranger = mavutil.mavlink_connection(f"udpout:127.0.0.1:{watcher.local_port}",
-                                          source_system=1, source_component=1)
-    try:
-        stranger.mav.named_value_float_send(0, b"NT_FAKE", 1.0)
-        stranger.mav.named_value_float_send(0, b"NT_XTRACK", 9.9)
-        deadline = time.monotonic() + 20.0
-        while daemon.recv_match(type="HEARTBEAT", blocking=False) is None:
-            assert time.monotonic() < deadline, "no heartbeat from the watcher"
-            watcher.poll()
-            time.sleep(0.02)
-        for name, value in [("NT_STATE", 1.0), ("NT_PROG", 0.4), ("NT_PROG", 1.0),
-                            ("NT_STATE", 3.0), ("NT_XTRACK", 0.03)]:
-            daemon.mav.named_value_float_send(0, name.encode(), value)
-        daemon.mav.statustext_send(6, b"mission complete")
-        while watcher.snapshot().get("NT_XTRACK") is None or not watcher.snapshot().texts:
-            assert time.monotonic() < deadline, "telemetry never arrived"
-            watcher.poll()
-            time.sleep(0.02)
-        tele = watcher.snapshot()
-        assert tele.values["NT_PROG"] == pytest.approx(1.0)
-        assert tele.values["NT_XTRACK"] == pytest.approx(0.03)
-        assert "NT_FAKE" not in tele.values
-        assert tele.seen_tracking
-        assert tele.mission_done
-        assert tele.texts == ("mission complete",)
-        assert tele.state_name == "holding"
-    finally:
-        watcher.close()
-        daemon.close()
-        stranger.close()
 
 
 def test_mission_is_not_done_before_the_daemon_has_tracked() -> None:

@@ -7,7 +7,7 @@ import itertools
 import math
 
 import pytest
-from neurotrack.service.clock import FakeClock, MonotonicClock
+from neurotrack.service.clock import FakeClock
 from neurotrack.service.control.scheduler import (
     LoopStats,
     RateScheduler,
@@ -115,29 +115,6 @@ def test_percentile_interpolates_and_is_nan_when_empty() -> None:
 def test_a_bad_rate_is_refused() -> None:
     with pytest.raises(ValueError, match="rate_hz"):
         RateScheduler(rate_hz=0.0, start_s=0.0)
-
-
-async def test_the_real_clock_pump_holds_its_rate() -> None:
-    clock = MonotonicClock(speedup=1.0)
-    stats = LoopStats()
-
-    async def tick(timing: TickTiming) -> None:
-        return None
-
-    began = clock.now()
-    sched = await run_fixed_rate(clock, 100.0, tick, asyncio.Event(), max_ticks=50,
-                                 stats=stats)
-    elapsed = clock.now() - began
-    assert sched.ticks == 50
-    # 49 periods of 10 ms; a loaded machine may add a few ms, never remove any.
-    assert 0.485 <= elapsed < 1.5
-
-
-def test_a_scaled_clock_runs_faster_than_real_time() -> None:
-    clock = MonotonicClock(speedup=10.0)
-    assert clock.real_seconds(1.0) == pytest.approx(0.1)
-    with pytest.raises(ValueError, match="speedup"):
-        MonotonicClock(speedup=0.0)
 
 
 async def test_the_grid_aligns_to_pose_arrivals_without_bunching_ticks() -> None:

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -103,29 +101,6 @@ def test_figures_are_written_as_png(tmp_path: Path) -> None:
         data = (tmp_path / name).read_bytes()
         assert data.startswith(PNG_MAGIC)
         assert len(data) > 20_000  # four panels of lines, not an empty canvas
-
-
-_NO_MATPLOTLIB = """
-import sys
-sys.modules["matplotlib"] = None  # import matplotlib now raises ImportError
-from neurotrack.sim.paper import main
-sys.exit(main("paper", sys.argv[1:]))
-"""
-
-
-@pytest.mark.parametrize(("args", "status"), [(["--no-figures"], 0), ([], 3)])
-def test_without_matplotlib_no_figures_works_and_figures_say_what_to_install(
-    tmp_path: Path, args: list[str], status: int
-) -> None:
-    proc = subprocess.run(
-        [sys.executable, "-c", _NO_MATPLOTLIB, "--out", str(tmp_path / "figs"), *args],
-        capture_output=True, text=True, timeout=100, check=False,
-    )
-    assert proc.returncode == status, proc.stderr
-    assert "circle_backstepping" in proc.stdout
-    if status:
-        assert "pip install neurotrack[plot]" in proc.stderr
-    assert not (tmp_path / "figs").exists() or not any((tmp_path / "figs").iterdir())
 
 
 def test_lag_variant_is_slower_to_settle_than_ideal_actuators(

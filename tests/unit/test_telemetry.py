@@ -2,23 +2,16 @@
 
 from __future__ import annotations
 
-import asyncio
 import dataclasses
 import math
-import os
-import time
 from typing import Any
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from neurotrack.service.mavlink.link import MavlinkLink
 from neurotrack.service.mavlink.statustext import StatustextAssembler
 from neurotrack.service.mavlink.telemetry import NAMES, StatusSnapshot, Telemetry, snapshot_values
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil
 
 TRACKING = StatusSnapshot(
     state="tracking", cross_track_m=0.25, pos_error_m=0.5, rate_hz=49.5, missed_ticks=2,
@@ -126,32 +119,6 @@ def test_an_unknown_state_is_refused_and_nothing_is_sent() -> None:
 def test_a_bad_rate_is_refused(rate_hz: float) -> None:
     with pytest.raises(ValueError, match="rate_hz"):
         Telemetry([], rate_hz=rate_hz)
-
-
-async def test_telemetry_reaches_a_ground_station_over_udp_from_1_191() -> None:
-    link = MavlinkLink("udpin:127.0.0.1:0", name="gcs")
-    await link.open()
-    gcs = mavutil.mavlink_connection(
-        f"udpout:127.0.0.1:{link.local_port}", source_system=255, source_component=190
-    )
-    try:
-        gcs.mav.heartbeat_send(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        await asyncio.sleep(0.1)  # udpin replies only to peers it has heard
-        Telemetry([link]).publish(TRACKING, now=1.0)
-        got: dict[str, Any] = {}
-        deadline = time.monotonic() + 5.0
-        while len(got) < len(NAMES) and time.monotonic() < deadline:
-            msg = gcs.recv_msg()
-            if msg is None:
-                await asyncio.sleep(0.01)
-            elif msg.get_type() == "NAMED_VALUE_FLOAT":
-                got[msg.name] = msg
-        assert set(got) == set(NAMES)
-        assert {(m.get_srcSystem(), m.get_srcComponent()) for m in got.values()} == {(1, 191)}
-        assert got["NT_XTRACK"].value == pytest.approx(0.25)
-    finally:
-        gcs.close()
-        await link.close()
 
 
 @settings(max_examples=150, deadline=None)
