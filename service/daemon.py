@@ -27,7 +27,6 @@ import contextlib
 import logging
 import math
 import time
-from typing import Any
 
 from neurotrack.controllers import make_tracker
 from neurotrack.geometry import STOP
@@ -40,6 +39,9 @@ from .control.safety import SafetyMonitor, SafetyParams, State
 from .control.scheduler import LoopStats, TickTiming, run_fixed_rate
 from .control.tick import ControlLoop, PathRequest, TickRecord
 from .errors import InitializationError
+from .mavlink.link import MavlinkLink, MavMessage
+from .mavlink.telemetry import StatusSnapshot, Telemetry
+from .mavlink.transport import MavlinkTransport
 from .mission.model import Mission
 from .mission.server import MissionServer
 from .mission.store import MissionStore, MissionStoreError
@@ -134,9 +136,9 @@ class Daemon:
         self.stats = LoopStats()
         self.notifier = notifier or Notifier()
         self.transport = transport or make_transport(config, clock)
-        self.links: list[Any] = []  # MavlinkLink objects (autopilot's, GCS)
+        self.links: list[MavlinkLink] = []  # the autopilot's (MAVLink transports), the GCS's
         self.missions: MissionServer | None = None
-        self.telemetry: Any = None
+        self.telemetry: Telemetry | None = None
         self.runlog: RunLog | None = None
         self.origin: GlobalOrigin | None = None
         self.last_record: TickRecord | None = None
@@ -171,32 +173,24 @@ class Daemon:
                       self.config.storage.mission_path)
         return server
 
-    def _gcs_link(self) -> Any:
-        from .mavlink.link import MavlinkLink
-
+    def _gcs_link(self) -> MavlinkLink:
         url = self.config.gcs_link_url
         assert url is not None
         return MavlinkLink(url.pymavlink, name="gcs", source_system=self.config.link.system_id,
                            source_component=self.config.link.component_id,
                            signing_key=self.config.signing_key, clock=self.clock.now)
 
-    def _make_telemetry(self) -> Any:
+    def _make_telemetry(self) -> Telemetry | None:
         if not self.links:
-            return None
-        try:
-            from .mavlink.telemetry import Telemetry
-        except ImportError as exc:  # service-mavlink's module missing: run without it
-            _log.warning("event=telemetry_unavailable error=%r", str(exc))
-            return None
+            return None  # no MAVLink link (CAN): nowhere to publish
         return Telemetry(self.links, rate_hz=self.config.link.telemetry_rate_hz)
 
     async def _open(self) -> None:
         self.missions = self._make_mission_server()
         _log.info("event=opening link=%s", self.config.link.url)
         await self.transport.open()
-        link = getattr(self.transport, "link", None)
-        if link is not None:
-            self.links.append(link)
+        if isinstance(self.transport, MavlinkTransport):
+            self.links.append(self.transport.link)
         if self.config.link.gcs_url is not None:
             gcs = self._gcs_link()
             await gcs.open()
@@ -318,7 +312,7 @@ class Daemon:
         self._last_vehicle_s = status.stamp_s
         self.control.on_event(status)
 
-    def _on_mavlink(self, msg: Any, link: Any) -> None:
+    def _on_mavlink(self, msg: MavMessage, link: MavlinkLink) -> None:
         if self.missions is not None:
             self.missions.handle(msg, link)
 
@@ -416,10 +410,8 @@ class Daemon:
             self._last_status_real_s = now_real
             self.notifier.status(self._status_text())
 
-    def snapshot(self, record: TickRecord) -> Any:
-        """The telemetry snapshot of a tick (service-mavlink's StatusSnapshot)."""
-        from .mavlink.telemetry import StatusSnapshot
-
+    def snapshot(self, record: TickRecord) -> StatusSnapshot:
+        """The telemetry snapshot of a tick."""
         safety = self.control.safety
         err = record.error
         return StatusSnapshot(

@@ -5,15 +5,20 @@ start-up failure is never confused with a fault during operation::
 
     ServiceError                        base of everything the daemon raises on purpose
     +-- InitializationError             before the control loop runs (exit status 2 or 1)
-    |   +-- ConfigError                 bad configuration: every problem, with its dotted key
-    |   +-- TransportUnavailable        a backend cannot be imported (missing dependency)
-    +-- OperationError                  while running
-        +-- LinkLostError                    the vehicle link went away and did not come back
+        +-- ConfigError                 bad configuration: every problem, with its dotted key
+        +-- TransportUnavailable        a backend cannot be imported (missing dependency)
+
+There is no branch for the running phase on purpose: once the control loop runs,
+a fault (a stale or implausible pose, the vehicle silent or out of GUIDED, a link
+that closed) is an input to the safety state machine (``service/control/safety.py``),
+which brings the rover to rest and reports why. An exception there could only end
+the loop that streams the stop.
 
 ``neurotrack.service.transports.base.TransportError`` (raised by backends while
 opening or sending) stays outside this tree on purpose: it belongs to the
 transport interface, which must not import the daemon. The daemon reports it
-like an :class:`InitializationError` when it happens during start-up.
+like an :class:`InitializationError` when it happens during start-up, and counts
+it (the tick goes on) when a send fails while running.
 """
 
 from __future__ import annotations
@@ -76,11 +81,3 @@ class ConfigError(InitializationError):
 
 class TransportUnavailable(InitializationError):  # noqa: N818 (name pinned by the interface)
     """A transport backend could not be imported (raised from the ImportError)."""
-
-
-class OperationError(ServiceError):
-    """Something failed while the daemon was running."""
-
-
-class LinkLostError(OperationError):
-    """The link to the vehicle failed while running."""

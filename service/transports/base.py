@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import abc
 import types
-from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
 from typing import Self
 
@@ -158,10 +157,6 @@ class Transport(abc.ABC):
     async def recv(self) -> LinkEvent:
         """Wait for the next event from the rover."""
         return await self._recv()
-
-    async def __aiter__(self) -> AsyncIterator[LinkEvent]:
-        while not self._closed:
-            yield await self._recv()
 
     async def engage(self) -> None:  # noqa: B027 - optional hook, deliberately not abstract
         """Ask the vehicle to accept setpoints (GUIDED + armed).
