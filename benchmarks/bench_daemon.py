@@ -56,11 +56,11 @@ STARTUP_TIMEOUT_S = 60.0
 
 BASELINE_CODE = """
 import asyncio, json, os, sys, time
-from neurotrack.service.clock import MonotonicClock
+from neurotrack.link.clock import ScaledClock
 from neurotrack.service.control.scheduler import LoopStats, run_fixed_rate
 rate, duration, precise = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
 async def main():
-    clock, stats = MonotonicClock(precise_wait_s=precise), LoopStats(window=100000)
+    clock, stats = ScaledClock(precise_wait_s=precise), LoopStats(window=100000)
     async def tick(timing):
         return None
     t0, c0 = time.monotonic(), os.times()
@@ -196,7 +196,7 @@ def measure_baseline(rate_hz: float, duration_s: float, precise_wait_s: float | 
     """
     import json
 
-    from neurotrack.service.clock import PRECISE_WAIT_S
+    from neurotrack.link.clock import PRECISE_WAIT_S
 
     precise = PRECISE_WAIT_S if precise_wait_s is None else precise_wait_s
     out = subprocess.run([sys.executable, "-c", BASELINE_CODE, f"{rate_hz:g}", f"{duration_s:g}",

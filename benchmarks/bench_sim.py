@@ -28,13 +28,13 @@ from dataclasses import dataclass
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
-from neurotrack.sim.clock import ScaledClock
 from neurotrack.sim.mavlink_vehicle import VehicleConfig
 from neurotrack.sim.plant import Plant, PlantConfig
 from neurotrack.sim.runner import SimOptions, Simulator
 from pymavlink import mavutil
 
 from neurotrack.geometry import Command
+from neurotrack.link.clock import ScaledClock
 
 mavlink: Any = mavutil.mavlink
 POSE_STREAMS = {32: "LOCAL_POSITION_NED", 30: "ATTITUDE", 33: "GLOBAL_POSITION_INT"}

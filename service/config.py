@@ -28,6 +28,7 @@ from typing import Any, Union, get_args, get_origin, get_type_hints
 import yaml
 
 from neurotrack.canlayout import CanSignalNames
+from neurotrack.link.signing import SigningKeyError, read_signing_key
 
 from .errors import ConfigError, ConfigProblem
 from .transports.registry import LinkUrl, parse_link_url
@@ -359,36 +360,14 @@ def _check_cross(config: Config, urls: list[LinkUrl], problems: list[ConfigProbl
                     f"virtual, but {url.pymavlink or url.scheme + ':' + url.channel!r} is not")))
 
 
-SIGNING_KEY_BYTES = 32  # MAVLink 2 signing: a 32-byte secret key
-
-
-def decode_signing_key(raw: bytes) -> bytes:
-    """What a signing key file holds: its hex digits decoded, else its bytes as they are.
-
-    The one rule for the daemon and the tools (status, upload), so a key file one
-    accepts the others read the same. Hex: 64 characters, surrounding whitespace
-    ignored. The caller checks that the result is ``SIGNING_KEY_BYTES`` long.
-    """
-    try:
-        return bytes.fromhex(raw.strip().decode("ascii"))
-    except (UnicodeDecodeError, ValueError):
-        return raw
-
-
 def _read_signing_key(path: Path | None, problems: list[ConfigProblem]) -> bytes | None:
     if path is None:
         return None
     try:
-        text = path.read_bytes()
-    except OSError as exc:
-        problems.append(ConfigProblem("link.signing_key_path", f"cannot read {path}: {exc}"))
+        return read_signing_key(path)
+    except SigningKeyError as exc:
+        problems.append(ConfigProblem("link.signing_key_path", str(exc)))
         return None
-    key = decode_signing_key(text)
-    if len(key) != SIGNING_KEY_BYTES:
-        problems.append(ConfigProblem("link.signing_key_path", (
-            f"{path} must hold 32 bytes (64 hex characters), got {len(key)} bytes")))
-        return None
-    return key
 
 
 def _set_dotted(data: dict[str, Any], dotted: str, value: object) -> None:

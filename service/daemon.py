@@ -30,10 +30,10 @@ import time
 
 from neurotrack.controllers import make_tracker
 from neurotrack.geometry import STOP
+from neurotrack.link.clock import Clock
 from neurotrack.rover import RoverLimits
 from neurotrack.waypoints import PathLimits, WaypointPath
 
-from .clock import Clock
 from .config import Config
 from .control.safety import SafetyMonitor, SafetyParams, State
 from .control.scheduler import LoopStats, TickTiming, run_fixed_rate
@@ -123,7 +123,7 @@ class Daemon:
 
     Args:
         config: the validated configuration.
-        clock: the daemon clock (MonotonicClock, scaled in SITL).
+        clock: the daemon clock (a ScaledClock, accelerated in SITL).
         transport: use this transport instead of building one from ``link.url``.
         notifier: systemd notifier (default: from the environment).
     """

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from neurotrack.geometry import wrap_angle
@@ -33,25 +32,6 @@ _YAW_IGNORE = 1 << 10
 _YAW_RATE_IGNORE = 1 << 11
 _SETPOINT_FRAMES = {1, 7, 8, 9}  # LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED
 _BODY_FRAMES = {8, 9}
-
-
-def read_signing_key(path: str | Path) -> bytes:
-    """Read a signing key file: 64 hex characters (whitespace ignored) or 32 raw bytes.
-
-    Raises:
-        ValueError: unreadable file or not a 32-byte key, naming the file.
-    """
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read signing key: {exc}") from exc
-    try:
-        key = bytes.fromhex(data.decode("ascii").strip())
-    except (UnicodeDecodeError, ValueError):
-        key = data
-    if len(key) != 32:
-        raise ValueError(f"{path}: a signing key is 64 hex characters or 32 raw bytes")
-    return key
 
 
 def statustext_chunks(text: str) -> list[bytes]:

@@ -50,8 +50,8 @@ from cantools.database.errors import Error as DbcError
 from neurotrack.canlayout import CanSignalNames
 from neurotrack.e2e import COUNTER_MODULO, CounterCheck, CounterVerdict, frame_crc
 from neurotrack.geometry import STOP, Command
+from neurotrack.link.clock import Clock
 
-from .clock import Clock
 from .plant import Measurement, Plant
 
 DEFAULT_DBC_PATH: Final = Path(

@@ -44,6 +44,7 @@ from neurotrack.frames import (
 )
 from neurotrack.geodesy import check_latlon, enu_to_latlon
 from neurotrack.geometry import Command, wrap_angle
+from neurotrack.link.clock import Clock
 
 from .ardupilot_rules import (
     ARM_REFUSED_TEXT,
@@ -54,7 +55,6 @@ from .ardupilot_rules import (
     interpret_setpoint,
     statustext_chunks,
 )
-from .clock import Clock
 from .plant import ROVER_MODES, Plant
 from .text_echo import TextEcho
 

@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .clock import Clock, ScaledClock
+from neurotrack.link.clock import Clock, ScaledClock
+
 from .faults import FaultSchedule
 from .groundtruth import GroundTruthLog
 from .mavlink_vehicle import MavlinkVehicle, VehicleConfig

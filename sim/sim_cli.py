@@ -21,9 +21,9 @@ from pathlib import Path
 
 from neurotrack.geodesy import check_latlon
 from neurotrack.geometry import Pose
+from neurotrack.link.signing import read_signing_key
 from neurotrack.rover import RoverLimits, RoverParams
 
-from .ardupilot_rules import read_signing_key
 from .faults import FaultFileError, FaultSchedule
 from .mavlink_vehicle import VehicleConfig
 from .plant import ROVER_MODES, PlantConfig, SensorModel

@@ -45,8 +45,8 @@ from typing import TYPE_CHECKING, Any, Final
 import can
 
 from neurotrack.geometry import Command
+from neurotrack.link.clock import Clock, ScaledClock
 
-from ..clock import Clock, MonotonicClock
 from ..transports.base import LinkEvent, PoseSample, Transport, TransportError, VehicleStatus
 from .codec import CanCodec, CanLayout, CanLayoutError
 
@@ -167,7 +167,7 @@ class CanTransport(Transport):
             raise ValueError(f"queue_size must be >= 1, got {queue_size}")
         self.bus_settings = bus or CanBusSettings()
         self.codec = CanCodec(layout or CanLayout(), self.counters, pair_window_s)
-        self._clock: Clock = clock or MonotonicClock()
+        self._clock: Clock = clock or ScaledClock()
         self._open_timeout_s = open_timeout_s
         self._status_interval_s = status_interval_s
         self._queue: asyncio.Queue[LinkEvent | _Closed] = asyncio.Queue(queue_size)

@@ -23,7 +23,8 @@ import signal
 import sys
 from pathlib import Path
 
-from ..clock import MonotonicClock
+from neurotrack.link.clock import PRECISE_WAIT_S, ScaledClock
+
 from ..config import Config, load_config
 from ..errors import ConfigError, InitializationError
 from ..transports.base import TransportError
@@ -84,7 +85,7 @@ def _setup_logging(level: str) -> None:
 async def _serve(config: Config) -> int:
     from ..daemon import Daemon
 
-    clock = MonotonicClock(config.loop.speedup)
+    clock = ScaledClock(config.loop.speedup, precise_wait_s=PRECISE_WAIT_S)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGTERM, signal.SIGINT):

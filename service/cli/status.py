@@ -24,7 +24,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from ..config import SIGNING_KEY_BYTES, decode_signing_key
+from neurotrack.link.signing import read_signing_key
+
 from ..mavlink.link import MavlinkLink, MavlinkLinkError, MavMessage
 from ..mavlink.statustext import StatustextAssembler
 from ..mavlink.telemetry import NAMES, STATE_NAMES
@@ -116,19 +117,6 @@ def _parse_args(command: str, argv: list[str]) -> argparse.Namespace:
     if args.count is not None and args.count < 1:
         parser.error(f"--count must be >= 1, got {args.count}")
     return args
-
-
-def read_signing_key(path: Path) -> bytes:
-    """A signing key file, as the daemon's config reads it: 64 hex digits or 32 raw bytes.
-
-    Raises:
-        ValueError: naming the file and what is wrong.
-        OSError: the file cannot be read.
-    """
-    key = decode_signing_key(path.read_bytes())
-    if len(key) != SIGNING_KEY_BYTES:
-        raise ValueError(f"{path}: signing key must be 32 bytes (64 hex digits), got {len(key)}")
-    return key
 
 
 class _Listener:

@@ -24,7 +24,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..config import SIGNING_KEY_BYTES, decode_signing_key
+from neurotrack.link.signing import SigningKeyError, read_signing_key
+
 from ..mission.client import (
     ClearTransfer,
     DownloadTransfer,
@@ -196,22 +197,6 @@ def describe(items: Sequence[MissionItem]) -> str:
     return "\n".join(lines)
 
 
-def read_signing_key(path: Path) -> bytes:
-    """A 32-byte key from a file holding 64 hex characters or the 32 raw bytes.
-
-    Raises:
-        UsageError: unreadable or not 32 bytes.
-    """
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise UsageError(f"cannot read signing key {path}: {exc}") from exc
-    key = decode_signing_key(raw)
-    if len(key) != SIGNING_KEY_BYTES:
-        raise UsageError(f"{path} must hold 32 bytes (64 hex characters), got {len(key)} bytes")
-    return key
-
-
 def _parse_target(text: str) -> tuple[int, int]:
     try:
         sysid, compid = (int(part) for part in text.split("/"))
@@ -233,7 +218,10 @@ class _Connection:
         except ValueError as exc:
             raise UsageError(str(exc).replace("TransferTimeouts.default_s", "--timeout-s")
                              .replace("TransferTimeouts.retries", "--retries")) from exc
-        key = read_signing_key(args.signing_key) if args.signing_key is not None else None
+        try:
+            key = read_signing_key(args.signing_key) if args.signing_key is not None else None
+        except SigningKeyError as exc:
+            raise UsageError(str(exc)) from exc
         os.environ.setdefault("MAVLINK20", "1")
         from pymavlink import mavutil
 

@@ -19,7 +19,7 @@ from collections import deque
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 
-from ..clock import Clock
+from neurotrack.link.clock import Clock
 
 _EARLY_TOLERANCE = 1e-9  # relative: a wake-up this close before a deadline counts as on time
 

@@ -22,7 +22,8 @@ from neurotrack.geometry import Command, Pose
 from .base import GlobalOrigin, LinkEvent, LinkNotice, PoseSample, Transport, VehicleStatus
 
 if TYPE_CHECKING:
-    from ..clock import Clock
+    from neurotrack.link.clock import Clock
+
     from ..config import Config
 
 _EVENT_QUEUE_LEN = 1024

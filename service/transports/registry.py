@@ -30,7 +30,8 @@ from typing import TYPE_CHECKING, Any
 from ..errors import ConfigError, TransportUnavailable
 
 if TYPE_CHECKING:
-    from ..clock import Clock
+    from neurotrack.link.clock import Clock
+
     from ..config import Config
     from .base import Transport
 

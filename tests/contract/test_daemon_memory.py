@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from neurotrack.service.clock import MonotonicClock
 from neurotrack.service.config import Config, load_config
 from neurotrack.service.control.safety import State
 from neurotrack.service.daemon import Daemon, build_control
@@ -28,6 +27,7 @@ from neurotrack.service.mission.store import MissionStore
 from neurotrack.service.transports.memory import MemoryVehicle
 
 from neurotrack.geometry import Command, Pose
+from neurotrack.link.clock import ScaledClock
 from neurotrack.waypoints import WaypointPath
 
 SPEEDUP = 8.0
@@ -49,7 +49,7 @@ class FakeRover:
     pose_offset: tuple[float, float] = (0.0, 0.0)
     trace: list[tuple[float, float, float, float]] = field(default_factory=list)
 
-    async def run(self, clock: MonotonicClock, stop: asyncio.Event) -> None:
+    async def run(self, clock: ScaledClock, stop: asyncio.Event) -> None:
         t = clock.now()
         next_status = t
         for _ in range(1_000_000):
@@ -97,7 +97,7 @@ def _store_mission(config: Config, points: list[tuple[float, float]]) -> None:
 class Harness:
     daemon: Daemon
     rover: FakeRover
-    clock: MonotonicClock
+    clock: ScaledClock
     stop: asyncio.Event
     task: asyncio.Task[int]
 
@@ -118,7 +118,7 @@ async def harness(tmp_path: Path, request: pytest.FixtureRequest) -> AsyncIterat
     config = _config(tmp_path, name)
     if points:
         _store_mission(config, points)
-    clock = MonotonicClock(SPEEDUP)
+    clock = ScaledClock(SPEEDUP)
     rover = FakeRover(MemoryVehicle(name, clock))
     daemon = Daemon(config, clock)
     stop = asyncio.Event()
@@ -259,7 +259,7 @@ async def test_a_corrupt_mission_store_stops_start_up_naming_the_file(tmp_path: 
     config = _config(tmp_path, f"test-{next(_names)}")
     config.storage.mission_path.parent.mkdir(parents=True)
     config.storage.mission_path.write_text("{not json")
-    daemon = Daemon(config, MonotonicClock(SPEEDUP))
+    daemon = Daemon(config, ScaledClock(SPEEDUP))
     with pytest.raises(InitializationError, match=r"mission\.json"):
         await daemon.run(asyncio.Event())
     assert not daemon.transport.is_open, "the link must not be opened with a bad store"
@@ -270,7 +270,7 @@ async def test_the_configured_controller_drives_the_mission(tmp_path: Path, kind
     name = f"test-{next(_names)}"
     config = _config(tmp_path, name, **{"controller.type": kind})
     _store_mission(config, [(3.0, 0.0), (3.0, 2.0)])
-    clock = MonotonicClock(SPEEDUP)
+    clock = ScaledClock(SPEEDUP)
     rover = FakeRover(MemoryVehicle(name, clock))
     daemon = Daemon(config, clock)
     assert daemon.control.tracker.name == kind
@@ -304,7 +304,7 @@ async def test_a_long_mission_starts_without_a_stale_pose_stop(
     build_clock_s = (time.perf_counter() - began) * speedup
     assert build_clock_s > config.safety.pose_timeout_s, "the test needs a slower build"
     caplog.set_level(logging.INFO, logger="neurotrack.daemon")
-    clock = MonotonicClock(speedup)
+    clock = ScaledClock(speedup)
     rover = FakeRover(MemoryVehicle(name, clock))
     daemon = Daemon(config, clock)
     stop, rover_stop = asyncio.Event(), asyncio.Event()

@@ -17,7 +17,6 @@ from collections.abc import AsyncIterator, Awaitable, Callable
 from typing import Any
 
 import pytest
-from neurotrack.service.clock import MonotonicClock
 from neurotrack.service.mavlink.engage import EngageRefusedError
 from neurotrack.service.mavlink.transport import MavlinkTransport
 from neurotrack.service.transports.base import (
@@ -30,6 +29,7 @@ from neurotrack.service.transports.base import (
 )
 
 from neurotrack.geometry import Command, Pose
+from neurotrack.link.clock import ScaledClock
 from tests.contract.test_transport_contract import FakeAutopilot, mavlink, mavlink_options, mavutil
 
 LPN = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
@@ -193,7 +193,7 @@ async def test_an_attitude_from_another_moment_is_not_paired_with_a_position(
 
 
 async def test_pose_is_stamped_on_the_daemon_clock(make: Make) -> None:
-    clock = MonotonicClock(speedup=7.0)
+    clock = ScaledClock(speedup=7.0)
     transport, peer = await make(clock=clock.now)
     before = clock.now()
     await peer.send_pose(Pose(0.0, 0.0, 0.0))

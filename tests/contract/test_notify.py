@@ -11,10 +11,11 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from neurotrack.service.clock import MonotonicClock
 from neurotrack.service.config import load_config
 from neurotrack.service.daemon import Daemon
 from neurotrack.service.notify import Notifier
+
+from neurotrack.link.clock import ScaledClock
 
 
 def _receiver(address: str) -> socket.socket:
@@ -95,7 +96,7 @@ async def test_the_daemon_says_ready_once_up_and_pings_only_while_ticking(
     config = load_config(None, {"link.url": "memory:notify-test", "link.gcs_url": None,
                                 "storage.state_dir": str(tmp_path / "state")})
     notifier = Notifier({"NOTIFY_SOCKET": address, "WATCHDOG_USEC": "100000"})
-    daemon = Daemon(config, MonotonicClock(), notifier=notifier)
+    daemon = Daemon(config, ScaledClock(), notifier=notifier)
     messages: list[str] = []
     sock.setblocking(False)
     loop = asyncio.get_running_loop()

@@ -16,12 +16,10 @@ import socket
 import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import pytest
-from neurotrack.sim.ardupilot_rules import read_signing_key, statustext_chunks
-from neurotrack.sim.clock import ScaledClock
+from neurotrack.sim.ardupilot_rules import statustext_chunks
 from neurotrack.sim.faults import Fault, FaultSchedule
 from neurotrack.sim.mavlink_vehicle import VehicleConfig
 from neurotrack.sim.plant import PlantConfig
@@ -29,6 +27,7 @@ from neurotrack.sim.runner import SimOptions, Simulator
 from pymavlink import mavutil
 
 from neurotrack.geometry import Pose
+from neurotrack.link.clock import ScaledClock
 from neurotrack.rover import RoverLimits, RoverParams
 
 mavlink: Any = mavutil.mavlink
@@ -453,26 +452,6 @@ def test_a_text_of_exactly_100_characters_ends_with_an_empty_chunk() -> None:
     assert statustext_chunks("x" * 50) == [b"x" * 50]
     assert statustext_chunks("y" * 100) == [b"y" * 50, b"y" * 50, b""]
     assert statustext_chunks("z" * 51) == [b"z" * 50, b"z"]
-
-
-@pytest.mark.parametrize(
-    "content", [KEY.hex().encode(), KEY.hex().upper().encode() + b"\n", KEY],
-    ids=["hex", "hex_upper_newline", "raw"],
-)
-def test_a_signing_key_file_is_64_hex_characters_or_32_raw_bytes(
-    tmp_path: Path, content: bytes
-) -> None:
-    path = tmp_path / "key"
-    path.write_bytes(content)
-    assert read_signing_key(path) == KEY
-
-
-@pytest.mark.parametrize("content", [b"abc", KEY.hex().encode()[:-2], b"\x00" * 31])
-def test_a_bad_signing_key_file_is_refused_naming_it(tmp_path: Path, content: bytes) -> None:
-    path = tmp_path / "key"
-    path.write_bytes(content)
-    with pytest.raises(ValueError, match="64 hex characters or 32 raw bytes"):
-        read_signing_key(path)
 
 
 async def test_pose_dropout_stops_pose_messages_but_not_the_heartbeat(rig_factory: Any) -> None:

@@ -30,12 +30,12 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import pytest
-from neurotrack.service.clock import MonotonicClock
 from neurotrack.service.mavlink.transport import MavlinkTransport, MavlinkTransportOptions
 from neurotrack.service.transports.base import PoseSample, Transport
 from neurotrack.service.transports.memory import MemoryTransport, MemoryVehicle
 
 from neurotrack.geometry import Command, Pose, wrap_angle
+from neurotrack.link.clock import ScaledClock
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink.mavutil: MAVLink 2, signing
 from pymavlink import mavutil
@@ -236,7 +236,7 @@ class TestMemoryContract(TransportContract):
     async def pair(
         self, request: pytest.FixtureRequest
     ) -> AsyncIterator[tuple[Transport, TransportPeer]]:
-        clock = MonotonicClock()
+        clock = ScaledClock()
         name = f"contract-{request.node.name}-{id(self)}"
         transport = MemoryTransport(name, clock)
         peer = MemoryPeer(MemoryVehicle(name, clock))

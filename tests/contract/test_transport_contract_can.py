@@ -18,11 +18,11 @@ from collections.abc import AsyncIterator, Callable
 import can
 import pytest
 from neurotrack.service.canbus.transport import CanBusSettings, CanTransport
-from neurotrack.service.clock import MonotonicClock
 from neurotrack.service.transports.base import PoseSample, Transport, VehicleStatus
 from neurotrack.sim.can_rover import DEFAULT_DBC_PATH, CanRoverLayout, load_rover_frames
 
 from neurotrack.geometry import Command, Pose
+from neurotrack.link.clock import ScaledClock
 from tests.contract.test_transport_contract import PeerCommand, TransportContract, TransportPeer
 
 
@@ -79,7 +79,7 @@ class TestCanContract(TransportContract):
     @pytest.fixture
     async def pair(self) -> AsyncIterator[tuple[Transport, TransportPeer]]:
         channel = f"contract-can-{uuid.uuid4().hex[:12]}"
-        transport = CanTransport(CanBusSettings("virtual", channel), clock=MonotonicClock())
+        transport = CanTransport(CanBusSettings("virtual", channel), clock=ScaledClock())
         peer = CanRoverPeer(channel, lambda: transport.bus is not None)
         yield transport, peer
         await transport.close()

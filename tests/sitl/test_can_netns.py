@@ -41,7 +41,7 @@ ROVER_SCRIPT = """
 import asyncio, json, sys
 from neurotrack.geometry import Pose
 from neurotrack.sim.can_rover import CanRover, open_can_bus
-from neurotrack.sim.clock import ScaledClock
+from neurotrack.link.clock import ScaledClock
 from neurotrack.sim.faults import Fault, FaultSchedule
 from neurotrack.sim.plant import Plant, PlantConfig
 

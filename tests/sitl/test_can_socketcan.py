@@ -18,12 +18,12 @@ import pytest
 from neurotrack.service.canbus.transport import CanBusSettings, CanTransport
 from neurotrack.service.transports.base import PoseSample
 from neurotrack.sim.can_rover import CanRover, open_can_bus
-from neurotrack.sim.clock import ScaledClock
 from neurotrack.sim.faults import Fault, FaultSchedule
 from neurotrack.sim.plant import Plant, PlantConfig
 
 from neurotrack.e2e import frame_crc
 from neurotrack.geometry import Command, Pose
+from neurotrack.link.clock import ScaledClock
 
 CHANNEL = "vcan0"
 

@@ -13,12 +13,12 @@ import pytest
 from neurotrack.service.mavlink.engage import EngageRefusedError
 from neurotrack.service.mavlink.transport import MavlinkTransport
 from neurotrack.service.transports.base import PoseSample
-from neurotrack.sim.clock import ScaledClock
 from neurotrack.sim.faults import Fault, FaultSchedule
 from neurotrack.sim.mavlink_vehicle import VehicleConfig
 from neurotrack.sim.runner import SimOptions, Simulator
 
 from neurotrack.geometry import Command, Pose
+from neurotrack.link.clock import ScaledClock
 from tests.contract.test_mavlink_transport import wait_for
 from tests.contract.test_transport_contract import mavlink_options
 

@@ -16,12 +16,12 @@ from typing import Any
 
 import can
 import pytest
-from neurotrack.sim.clock import ScaledClock
 from neurotrack.sim.runner import CanOptions, SimOptions, Simulator
 from neurotrack.sim.sim_cli import DEFAULT_DBC
 from pymavlink import mavutil
 
 from neurotrack.e2e import frame_crc
+from neurotrack.link.clock import ScaledClock
 
 mavlink: Any = mavutil.mavlink
 

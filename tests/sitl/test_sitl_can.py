@@ -21,7 +21,6 @@ import can
 import pytest
 from neurotrack.service.canbus.codec import CanLayout
 from neurotrack.service.canbus.transport import CanBusSettings, CanTransport
-from neurotrack.service.clock import MonotonicClock
 from neurotrack.service.config import Config, load_config
 from neurotrack.service.control.safety import State
 from neurotrack.service.daemon import Daemon
@@ -30,12 +29,12 @@ from neurotrack.service.mission.protocol import MissionItem
 from neurotrack.service.mission.store import MissionStore
 from neurotrack.service.transports.base import PoseSample, TransportError, VehicleStatus
 from neurotrack.sim.can_rover import CanRover, CanRoverLayout, open_can_bus
-from neurotrack.sim.clock import ManualClock, ScaledClock
 from neurotrack.sim.faults import Fault, FaultSchedule
 from neurotrack.sim.plant import Plant, PlantConfig, StepRecord
 
 from neurotrack.e2e import frame_crc
 from neurotrack.geometry import Command, Pose
+from neurotrack.link.clock import FakeClock, ScaledClock
 
 pytestmark = pytest.mark.sitl
 
@@ -101,7 +100,7 @@ async def wait_for(predicate: Callable[[], bool], timeout_s: float = 5.0) -> Non
 
 
 def test_the_rover_stops_if_no_valid_command_arrives_within_the_timeout(bus: can.BusABC) -> None:
-    clock = ManualClock()
+    clock = FakeClock()
     plant = make_plant()
     rover = CanRover(plant, bus, pose_rate_hz=50.0, cmd_timeout_s=0.5, clock=clock)
     rover.on_frame(command_frame(1.0, 0.2, enable=1, counter=0))
@@ -129,7 +128,7 @@ def test_the_rover_stops_if_no_valid_command_arrives_within_the_timeout(bus: can
 
 
 def test_a_valid_command_after_the_timeout_drives_the_rover_again(bus: can.BusABC) -> None:
-    clock = ManualClock()
+    clock = FakeClock()
     plant = make_plant()
     rover = CanRover(plant, bus, cmd_timeout_s=0.2, clock=clock)
     clock.set(0.5)
@@ -141,7 +140,7 @@ def test_a_valid_command_after_the_timeout_drives_the_rover_again(bus: can.BusAB
 
 
 def test_enable_zero_stops_the_rover_whatever_v_and_w_say(bus: can.BusABC) -> None:
-    clock = ManualClock()
+    clock = FakeClock()
     plant = make_plant()
     rover = CanRover(plant, bus, clock=clock)
     rover.on_frame(command_frame(1.0, 0.5, enable=1, counter=0))
@@ -155,7 +154,7 @@ def test_enable_zero_stops_the_rover_whatever_v_and_w_say(bus: can.BusABC) -> No
 def test_a_corrupt_or_repeated_command_frame_is_dropped_and_counted_by_the_rover(
     bus: can.BusABC,
 ) -> None:
-    clock = ManualClock()
+    clock = FakeClock()
     plant = make_plant()
     rover = CanRover(plant, bus, clock=clock)
     rover.on_frame(command_frame(0.3, 0.0, enable=1, counter=5))
@@ -182,7 +181,7 @@ def test_a_corrupt_or_repeated_command_frame_is_dropped_and_counted_by_the_rover
 
 
 def test_the_rover_is_silent_and_deaf_while_rebooting_then_drives_again(bus: can.BusABC) -> None:
-    clock = ManualClock()
+    clock = FakeClock()
     plant = make_plant(faults=(Fault("reboot", at_s=0.1, downtime_s=0.5),))
     rover = CanRover(plant, bus, clock=clock)
     for k in range(16):  # t = 0 .. 0.3 s
@@ -206,9 +205,9 @@ def test_the_rover_is_silent_and_deaf_while_rebooting_then_drives_again(bus: can
 @pytest.fixture
 async def linked(
     no_leaked_threads: None,
-) -> AsyncIterator[tuple[CanTransport, CanRover, ManualClock]]:
+) -> AsyncIterator[tuple[CanTransport, CanRover, FakeClock]]:
     channel = channel_name()
-    clock = ManualClock()
+    clock = FakeClock()
     rover_bus = open_can_bus("virtual", channel)
     rover = CanRover(make_plant(), rover_bus, clock=clock)
     transport = CanTransport(CanBusSettings("virtual", channel), open_timeout_s=5.0)
@@ -240,7 +239,7 @@ async def drain(transport: CanTransport) -> list[PoseSample | VehicleStatus]:
 
 
 async def test_the_transport_reports_link_alive_then_poses_from_the_rover(
-    linked: tuple[CanTransport, CanRover, ManualClock],
+    linked: tuple[CanTransport, CanRover, FakeClock],
 ) -> None:
     transport, rover, clock = linked
     first = await asyncio.wait_for(transport.recv(), 5.0)
@@ -255,7 +254,7 @@ async def test_the_transport_reports_link_alive_then_poses_from_the_rover(
 
 
 async def test_a_corrupt_pose_frame_is_dropped_and_counted_by_the_daemon(
-    linked: tuple[CanTransport, CanRover, ManualClock],
+    linked: tuple[CanTransport, CanRover, FakeClock],
 ) -> None:
     transport, rover, clock = linked
     await drain(transport)
@@ -282,7 +281,7 @@ async def test_a_corrupt_pose_frame_is_dropped_and_counted_by_the_daemon(
 
 
 async def test_commands_from_the_transport_drive_the_rover(
-    linked: tuple[CanTransport, CanRover, ManualClock],
+    linked: tuple[CanTransport, CanRover, FakeClock],
 ) -> None:
     transport, rover, clock = linked
     await transport.send(Command(0.6, -0.3))
@@ -307,7 +306,7 @@ async def test_open_gives_up_with_a_clear_error_when_no_pose_arrives(
 
 
 async def test_recv_on_a_closed_transport_raises_instead_of_hanging(
-    linked: tuple[CanTransport, CanRover, ManualClock],
+    linked: tuple[CanTransport, CanRover, FakeClock],
 ) -> None:
     transport, _, _ = linked
     await drain(transport)
@@ -421,7 +420,7 @@ async def can_sitl(
     rover_bus = open_can_bus("virtual", channel)
     sim_clock = ScaledClock(SPEEDUP)
     rover = CanRover(plant, rover_bus, pose_rate_hz=50.0, cmd_timeout_s=0.5, clock=sim_clock)
-    daemon = Daemon(config, MonotonicClock(SPEEDUP))
+    daemon = Daemon(config, ScaledClock(SPEEDUP))
     stop = asyncio.Event()
     rover_task = asyncio.create_task(rover.run())
     daemon_task = asyncio.create_task(daemon.run(stop))
@@ -542,7 +541,7 @@ async def test_a_custom_dbc_with_other_names_ids_and_crc_position_works_end_to_e
     dbc = tmp_path / "custom.dbc"
     dbc.write_text(_CUSTOM_DBC)
     channel = channel_name()
-    clock = ManualClock()
+    clock = FakeClock()
     rover_bus = open_can_bus("virtual", channel)
     plant = make_plant(start=Pose(-12.34, 56.78, -1.0))
     rover = CanRover(plant, rover_bus, dbc_path=dbc, clock=clock,

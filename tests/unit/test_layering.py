@@ -1,4 +1,12 @@
-"""The dependency direction is a rule, not a habit: service -> neurotrack <- sim."""
+"""The dependency direction is a rule, not a habit.
+
+    service -> neurotrack.link -> neurotrack (core) <- neurotrack.link <- sim
+    service -> neurotrack (core) <- sim
+
+The core (``neurotrack/*.py``) is pure and imports neither the link layer
+(``neurotrack/link/``) nor the daemon or the simulator; the link layer may do I/O
+but imports neither the daemon nor the simulator; those two never import each other.
+"""
 
 from __future__ import annotations
 
@@ -31,7 +39,19 @@ def _py_files(folder: str) -> list[Path]:
     return sorted((ROOT / folder).rglob("*.py"))
 
 
-@pytest.mark.parametrize("path", _py_files("neurotrack"), ids=lambda p: p.name)
+def _core_files() -> list[Path]:
+    link = ROOT / "neurotrack" / "link"
+    return [p for p in _py_files("neurotrack") if link not in p.parents]
+
+
+def test_the_link_layer_is_not_counted_as_core() -> None:
+    names = {str(p.relative_to(ROOT)) for p in _core_files()}
+    assert "neurotrack/geometry.py" in names
+    assert not any(name.startswith("neurotrack/link/") for name in names)
+    assert _py_files("neurotrack/link"), "the link layer has modules"
+
+
+@pytest.mark.parametrize("path", _core_files(), ids=lambda p: p.name)
 def test_core_module_does_no_io_and_imports_neither_service_nor_sim(path: Path) -> None:
     imported = {name.split(".")[0] for name in _imports(path)}
     full = _imports(path)
@@ -40,6 +60,25 @@ def test_core_module_does_no_io_and_imports_neither_service_nor_sim(path: Path) 
         imported -= {"sys", "importlib"}
     assert not (imported & CORE_FORBIDDEN), f"{path.name} imports {imported & CORE_FORBIDDEN}"
     assert not any(n.startswith(("neurotrack.service", "neurotrack.sim")) for n in full)
+
+
+@pytest.mark.parametrize("path", _core_files(), ids=lambda p: p.name)
+def test_core_module_never_imports_the_link_layer(path: Path) -> None:
+    relative = {node.module for node in ast.walk(ast.parse(path.read_text()))
+                if isinstance(node, ast.ImportFrom) and node.level > 0 and node.module}
+    assert not any(n == "neurotrack.link" or n.startswith("neurotrack.link.")
+                   for n in _imports(path)), f"{path.name} imports neurotrack.link"
+    assert not any(n == "link" or n.startswith("link.") for n in relative)
+
+
+@pytest.mark.parametrize("path", _py_files("neurotrack/link"),
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_link_module_imports_neither_service_nor_sim(path: Path) -> None:
+    full = _imports(path)
+    assert not any(n.startswith(("neurotrack.service", "neurotrack.sim")) for n in full)
+    relative = {node.level for node in ast.walk(ast.parse(path.read_text()))
+                if isinstance(node, ast.ImportFrom) and node.level > 1}
+    assert not relative, f"{path.name} reaches out of the link package relatively"
 
 
 @pytest.mark.parametrize("path", _py_files("service"), ids=lambda p: str(p.relative_to(ROOT)))

@@ -7,7 +7,6 @@ import itertools
 import math
 
 import pytest
-from neurotrack.service.clock import FakeClock
 from neurotrack.service.control.scheduler import (
     LoopStats,
     RateScheduler,
@@ -15,6 +14,8 @@ from neurotrack.service.control.scheduler import (
     percentile,
     run_fixed_rate,
 )
+
+from neurotrack.link.clock import FakeClock
 
 
 def test_deadlines_are_absolute_and_do_not_drift_over_10000_ticks() -> None:

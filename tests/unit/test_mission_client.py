@@ -274,21 +274,6 @@ def test_compare_works_at_wire_precision() -> None:
     assert compare(sent, sent[:1], 1e4) == "1 items came back for 2 sent"
 
 
-def test_signing_key_file_is_hex_or_raw_and_exactly_32_bytes(tmp_path: Path) -> None:
-    from neurotrack.service.cli.upload import UsageError, read_signing_key
-
-    key = bytes(range(32))
-    (tmp_path / "hex").write_text(key.hex() + "\n")
-    (tmp_path / "raw").write_bytes(key)
-    (tmp_path / "short").write_text("abcd")
-    assert read_signing_key(tmp_path / "hex") == key
-    assert read_signing_key(tmp_path / "raw") == key
-    with pytest.raises(UsageError, match="short must hold 32 bytes"):
-        read_signing_key(tmp_path / "short")
-    with pytest.raises(UsageError, match="cannot read signing key"):
-        read_signing_key(tmp_path / "missing")
-
-
 def test_describe_prints_local_items_in_enu_like_our_files() -> None:
     from neurotrack.service.cli.upload import describe
 

@@ -8,7 +8,6 @@ a mission in accelerated SITL). These tests count work instead of timing it.
 from __future__ import annotations
 
 import pytest
-from neurotrack.service.clock import FakeClock
 from neurotrack.service.config import load_config
 from neurotrack.service.control.scheduler import RateScheduler
 from neurotrack.service.control.tick import START_OFFSET_M, ControlLoop, TickRecord
@@ -16,6 +15,7 @@ from neurotrack.service.daemon import build_control
 from neurotrack.service.transports.base import PoseSample, VehicleStatus
 
 from neurotrack.geometry import STOP, Pose
+from neurotrack.link.clock import FakeClock
 from neurotrack.waypoints import WaypointPath
 from tests.counting import python_lines_executed
 

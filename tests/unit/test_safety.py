@@ -7,13 +7,13 @@ import math
 from dataclasses import dataclass
 
 import pytest
-from neurotrack.service.clock import FakeClock
 from neurotrack.service.control.safety import SafetyMonitor, SafetyParams, State, StopReason
 from neurotrack.service.control.scheduler import RateScheduler
 from neurotrack.service.control.tick import ControlLoop
 from neurotrack.service.transports.base import PoseSample, VehicleStatus
 
 from neurotrack.geometry import STOP, Command, DesiredState, Pose
+from neurotrack.link.clock import FakeClock
 from neurotrack.rover import RoverLimits
 from neurotrack.waypoints import PathLimits
 

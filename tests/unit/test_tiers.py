@@ -50,6 +50,6 @@ def test_a_unit_test_file_uses_no_socket_process_thread_or_real_clock(path: Path
 def test_the_check_sees_a_socket_a_process_and_the_real_clock(tmp_path: Path) -> None:
     sample = tmp_path / "test_sample.py"
     sample.write_text("import socket\nfrom subprocess import run\nimport asyncio\n"
-                      "from neurotrack.service.clock import MonotonicClock\n"
+                      "from neurotrack.link.clock import ScaledClock\n"
                       "async def f():\n    await asyncio.to_thread(run)\n")
-    assert _violations(sample) == ["MonotonicClock", "socket", "subprocess", "to_thread"]
+    assert _violations(sample) == ["ScaledClock", "socket", "subprocess", "to_thread"]

@@ -1,0 +1,17 @@
+"""neurotrack.link: what both ends of a link must agree on, in one place.
+
+The daemon (``neurotrack.service``) and the simulator (``neurotrack.sim``) meet
+only over a link, as a companion computer and an autopilot do. Everything the
+two ends must agree on lives here once and is imported by both, so it cannot
+drift into two copies that disagree:
+
+* :mod:`.clock`: the scaled (real or accelerated) monotonic clock and the fake
+  clock of the unit tests.
+* :mod:`.signing`: the MAVLink 2 signing-key file rule (64 hex digits or exactly
+  32 raw bytes, files capped at 1 KB).
+
+Rules (``tests/unit/test_layering.py``): this package may do I/O (key files,
+clocks) and import pymavlink, python-can and cantools; it never imports
+``neurotrack.service`` or ``neurotrack.sim``, and the pure core (``neurotrack/*.py``)
+never imports it.
+"""
