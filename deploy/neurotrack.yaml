@@ -58,11 +58,16 @@ loop:
   speedup: 1.0
 
 controller:
-  # neural (the paper's eqs 9-11) | backstepping (eq 26) | pure_pursuit.
+  # neural (the paper's eqs 9-11) | neural_bounded (eq 11 through a second shunting
+  # neuron: |w - wd| <= b_w always, no jump in w; docs/PAPER.md) | backstepping (eq 26)
+  # | pure_pursuit.
   type: neural
   # Gains of the chosen type only (another type's gain is an error); omitted ones
   # take their defaults (shown: the paper's straight-line run).
   # neural: a (A) [1/s], b (B) and d (D) [m/s] (b must equal d), k2, k3, tau_s [s].
+  # neural_bounded: the neural gains plus a_w (Aw) [1/s] and b_w (Bw) [rad/s], the turn
+  #   neuron's rate and bound (defaults 10, 10; keep a_w * k3 > k2 * cruise speed, and
+  #   b_w at most limits.max_yaw_rate_rad_s minus the path's largest yaw rate).
   # backstepping: c1, c2, c3, tau_s.  pure_pursuit: lookahead_m [m], tau_s.
   a: 5.0
   b: 3.0

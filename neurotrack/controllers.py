@@ -10,6 +10,9 @@ Kinds (``TRACKER_KINDS``):
 
 * ``neural``: eqs 9-11. vc = vs + vd cos(eth), wc = wd + k2 vd eL + k3 vd sin(eth),
   with the shunting neuron vs of eq 9 stepped exactly (``neurotrack.neuron``).
+* ``neural_bounded``: eq 10 as ``neural``, and eq 11's correction fed through a second
+  shunting neuron, wc = wd + ws, so |wc - wd| <= b_w for any error and period and wc
+  does not jump when the error does (:mod:`neurotrack.trackers_bounded`).
 * ``backstepping``: eq 26. vc = c1 eD + vd cos(eth), wc = wd + c2 vd eL + c3 vd sin(eth).
 * ``pure_pursuit``: a lookahead goal point and the pure-pursuit arc to it (the family
   ArduPilot, PX4 and Nav2 use); see :func:`pure_pursuit_step`.
@@ -23,7 +26,7 @@ Start-up ramp: the desired velocities are scaled by r(t) = 1 - exp(-t/tau), t = 
 since construction/reset (``tau_s = 0``: r = 1, no ramp). The ramp scales **both** vd
 and wd: the paper only speaks of the linear speed, but wd is feedforward of the same
 reference motion, and ramping only vd would make the first wc = wd, a jump (1 rad/s
-on the paper's circle). All three kinds use the same ramp.
+on the paper's circle). All kinds use the same ramp.
 
 Validation: parameters are checked on construction (ValueError naming the gain). The
 neural tracker **enforces** B == D (the paper's Lyapunov proof, eqs 13-16, needs it to
@@ -34,7 +37,8 @@ dt <= 0 raise ValueError; a command that would overflow raises ValueError; the s
 is never changed by a step that raises, so outputs are always finite.
 
 Modules: the interface, checks and ramp in :mod:`neurotrack.trackers_base`, the neural
-tracker in :mod:`neurotrack.trackers_neural`, the baselines in
+tracker in :mod:`neurotrack.trackers_neural`, the bounded-turn one in
+:mod:`neurotrack.trackers_bounded`, the baselines in
 :mod:`neurotrack.trackers_baselines`; this module is the public import path and the
 factory.
 """
@@ -55,6 +59,13 @@ from neurotrack.trackers_baselines import (
     pure_pursuit_law,
     pure_pursuit_step,
 )
+from neurotrack.trackers_bounded import (
+    NeuralBoundedParams,
+    NeuralBoundedState,
+    NeuralBoundedTracker,
+    neural_bounded_law,
+    neural_bounded_step,
+)
 from neurotrack.trackers_neural import (
     NeuralParams,
     NeuralState,
@@ -67,6 +78,9 @@ __all__ = [
     "TRACKER_KINDS",
     "BacksteppingParams",
     "BacksteppingTracker",
+    "NeuralBoundedParams",
+    "NeuralBoundedState",
+    "NeuralBoundedTracker",
     "NeuralParams",
     "NeuralState",
     "NeuralTracker",
@@ -77,6 +91,8 @@ __all__ = [
     "backstepping_law",
     "backstepping_step",
     "make_tracker",
+    "neural_bounded_law",
+    "neural_bounded_step",
     "neural_law",
     "neural_step",
     "pure_pursuit_law",
@@ -85,10 +101,11 @@ __all__ = [
     "tracker_gains",
 ]
 
-TRACKER_KINDS: tuple[str, ...] = ("neural", "backstepping", "pure_pursuit")
+TRACKER_KINDS: tuple[str, ...] = ("neural", "neural_bounded", "backstepping", "pure_pursuit")
 
 _KINDS: dict[str, tuple[type, type]] = {
     "neural": (NeuralParams, NeuralTracker),
+    "neural_bounded": (NeuralBoundedParams, NeuralBoundedTracker),
     "backstepping": (BacksteppingParams, BacksteppingTracker),
     "pure_pursuit": (PurePursuitParams, PurePursuitTracker),
 }

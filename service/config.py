@@ -82,7 +82,7 @@ class LoopConfig:
 class ControllerConfig:
     """Which tracker, and its gains (every other key of the section is a gain)."""
 
-    type: str = "neural"  # neural | backstepping | pure_pursuit
+    type: str = "neural"  # neural | neural_bounded | backstepping | pure_pursuit
     gains: tuple[tuple[str, float], ...] = ()
 
     def gains_dict(self) -> dict[str, float]:

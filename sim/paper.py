@@ -11,9 +11,11 @@ directly to the robot (ideal actuators), as the paper's figures do:
 * ``circle_lag``: ``circle`` on a rover with first-order actuator lag k = 5 1/s
   (eqs 20-21), to show what the ideal-actuator figures leave out;
 
-plus the other reading of the circle's start (``*_from_pose``, see below), and a
+plus the other reading of the circle's start (``*_from_pose``, see below), a
 sudden tracking error on the line (``straight_jump*``: the desired point jumps 1 m
-ahead and 0.5 m left at t = 6 s), neural vs backstepping. dt = 0.01 s, 10 s.
+ahead and 0.5 m left at t = 6 s), neural vs backstepping, and the neural runs again
+with the bounded-turn kind (``*_bounded``: the same gains, turn neuron Aw = Bw = 10).
+dt = 0.01 s, 10 s.
 The paper prints the desired start of the circle as "(1, 0, 0)",
 which is not tangent to x^2 + y^2 = 1 (the tangent heading at (1, 0) is pi/2).
 Our main reading keeps the stated circle and starts the desired point at (1, 0)
@@ -52,6 +54,11 @@ _BACKSTEPPING = (("c1", 10.0), ("c2", 2.0), ("c3", 4.0), ("tau_s", 0.05))
 # On the line, backstepping gets the neural run's lateral/heading gains (c2 = k2, c3 = k3),
 # as the paper does on the circle.
 _BACKSTEPPING_LINE = (("c1", 10.0), ("c2", 5.0), ("c3", 2.0), ("tau_s", 0.5))
+# The bounded-turn kind (neurotrack.trackers_bounded) with the same gains, plus its turn
+# neuron: Aw = Bw = 10 (the defaults).
+_TURN = (("a_w", 10.0), ("b_w", 10.0))
+_BOUNDED_LINE = _NEURAL_LINE + _TURN
+_BOUNDED_CIRCLE = _NEURAL_CIRCLE + _TURN
 JUMP_AT_S = 6.0
 JUMP_M = (1.0, 0.5)  # the desired point jumps 1 m ahead and 0.5 m left at JUMP_AT_S
 
@@ -120,6 +127,14 @@ def paper_scenarios() -> list[Scenario]:
         run("straight_jump", Pose(0.0, 3.2, 0.0), jump, "neural", _NEURAL_LINE),
         run("straight_jump_backstepping", Pose(0.0, 3.2, 0.0), jump, "backstepping",
             _BACKSTEPPING_LINE),
+        run("straight_bounded", Pose(0.0, 3.2, 0.0), line, "neural_bounded", _BOUNDED_LINE),
+        run("circle_bounded", robot_circle, tangent, "neural_bounded", _BOUNDED_CIRCLE),
+        run("circle_lag_bounded", robot_circle, tangent, "neural_bounded", _BOUNDED_CIRCLE,
+            lagged),
+        run("circle_from_pose_bounded", robot_circle, from_pose, "neural_bounded",
+            _BOUNDED_CIRCLE),
+        run("straight_jump_bounded", Pose(0.0, 3.2, 0.0), jump, "neural_bounded",
+            _BOUNDED_LINE),
     ]
 
 
@@ -132,6 +147,11 @@ _TITLES = {
     "circle_from_pose_backstepping": "Circle read as leaving the pose (1, 0, 0): backstepping",
     "straight_jump": "Straight path, desired point jumps (+1 m, +0.5 m) at 6 s: neural",
     "straight_jump_backstepping": "Straight path, desired point jumps at 6 s: backstepping",
+    "straight_bounded": "Straight path, neural_bounded (turn neuron Aw = Bw = 10)",
+    "circle_bounded": "Circular path, neural_bounded (turn neuron Aw = Bw = 10)",
+    "circle_lag_bounded": f"Circular path, neural_bounded, actuator lag k = {LAG_K:g} 1/s",
+    "circle_from_pose_bounded": "Circle read as leaving the pose (1, 0, 0): neural_bounded",
+    "straight_jump_bounded": "Straight path, desired point jumps at 6 s: neural_bounded",
 }
 
 
@@ -149,7 +169,7 @@ def write_figures(runs: dict[str, Trajectory], out_dir: Path) -> list[Path]:
     ]
     written.append(comparison_figure(
         [("neural", runs["circle"]), ("backstepping", runs["circle_backstepping"]),
-         ("neural, lag", runs["circle_lag"])],
+         ("neural, lag", runs["circle_lag"]), ("neural_bounded", runs["circle_bounded"])],
         "Circle x^2 + y^2 = 1 (tangent start): neural vs backstepping",
         out_dir / "paper_circle_comparison.png",
     ))
@@ -160,7 +180,8 @@ def write_figures(runs: dict[str, Trajectory], out_dir: Path) -> list[Path]:
         out_dir / "paper_circle_from_pose_comparison.png",
     ))
     written.append(comparison_figure(
-        [("neural", runs["straight_jump"]), ("backstepping", runs["straight_jump_backstepping"])],
+        [("neural", runs["straight_jump"]), ("backstepping", runs["straight_jump_backstepping"]),
+         ("neural_bounded", runs["straight_jump_bounded"])],
         "Sudden tracking error: the desired point jumps 1 m ahead, 0.5 m left at t = 6 s",
         out_dir / "paper_jump_comparison.png",
     ))

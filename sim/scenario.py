@@ -18,6 +18,7 @@ A file holds one scenario (a mapping) or a list of them::
       #                     #   max_accel, max_lateral_accel, max_yaw_rate, turn_radius,
       #                     #   start_tau, arrival_tolerance (see neurotrack.waypoints)
     controller: {type: neural, A: 5, B: 3, D: 3, k2: 5, k3: 2, tau: 0.5}
+      # or {type: neural_bounded, A, B, D, k2, k3, Aw, Bw, tau} (a turn neuron, |w - wd| <= Bw)
       # or {type: backstepping, c1, c2, c3, tau} or {type: pure_pursuit, lookahead, tau}
       # omitted gains take the tracker's defaults
     rover: {ideal: true}    # optional (default ideal); or lag_k [1/s], max_speed [m/s],
@@ -49,6 +50,8 @@ from neurotrack.waypoints import PathLimits, WaypointPath
 # yaml key -> tracker gain name, per controller type
 CONTROLLER_KEYS: dict[str, dict[str, str]] = {
     "neural": {"A": "a", "B": "b", "D": "d", "k2": "k2", "k3": "k3", "tau": "tau_s"},
+    "neural_bounded": {"A": "a", "B": "b", "D": "d", "k2": "k2", "k3": "k3", "Aw": "a_w",
+                       "Bw": "b_w", "tau": "tau_s"},
     "backstepping": {"c1": "c1", "c2": "c2", "c3": "c3", "tau": "tau_s"},
     "pure_pursuit": {"lookahead": "lookahead_m", "tau": "tau_s"},
 }

@@ -37,3 +37,37 @@
   reference: {type: circle, start_pose: [1, 0, 0], speed: 1.0, yaw_rate: 1.0}
   controller: {type: neural, A: 5, B: 3, D: 3, k2: 2, k3: 4, tau: 0.05}
   rover: {ideal: true}
+
+# The bounded-turn kind (neural_bounded: eq 11's correction through a second shunting
+# neuron, |w - wd| <= Bw), same gains as the neural runs above, Aw = Bw = 10.
+- name: straight_bounded
+  dt: 0.01
+  duration: 10
+  start: [0, 3.2, 0]
+  reference: {type: line, start: [0, 5, 0], speed: 1.0}
+  controller: {type: neural_bounded, A: 5, B: 3, D: 3, k2: 5, k3: 2, Aw: 10, Bw: 10, tau: 0.5}
+  rover: {ideal: true}
+
+- name: circle_bounded
+  dt: 0.01
+  duration: 10
+  start: [0, -0.6, 0]
+  reference: {type: circle, center: [0, 0], radius: 1, speed: 1.0, start_angle: 0, direction: ccw}
+  controller: {type: neural_bounded, A: 5, B: 3, D: 3, k2: 2, k3: 4, Aw: 10, Bw: 10, tau: 0.05}
+  rover: {ideal: true}
+
+- name: circle_lag_bounded
+  dt: 0.01
+  duration: 10
+  start: [0, -0.6, 0]
+  reference: {type: circle, center: [0, 0], radius: 1, speed: 1.0, start_angle: 0, direction: ccw}
+  controller: {type: neural_bounded, A: 5, B: 3, D: 3, k2: 2, k3: 4, Aw: 10, Bw: 10, tau: 0.05}
+  rover: {lag_k: 5}
+
+- name: circle_from_pose_bounded
+  dt: 0.01
+  duration: 10
+  start: [0, -0.6, 0]
+  reference: {type: circle, start_pose: [1, 0, 0], speed: 1.0, yaw_rate: 1.0}
+  controller: {type: neural_bounded, A: 5, B: 3, D: 3, k2: 2, k3: 4, Aw: 10, Bw: 10, tau: 0.05}
+  rover: {ideal: true}

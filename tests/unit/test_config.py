@@ -100,6 +100,16 @@ def test_built_in_defaults_match_the_simulator_topology() -> None:
     assert config.controller.type == "neural"
 
 
+def test_the_bounded_turn_tracker_and_its_turn_gains_load(tmp_path: Path) -> None:
+    path = _write(tmp_path, "controller:\n  type: neural_bounded\n  k2: 3\n  a_w: 8\n"
+                            "  b_w: 1.2\n")
+    config = load_config(path)
+    assert config.controller.type == "neural_bounded"
+    assert config.controller.gains_dict() == {"k2": 3.0, "a_w": 8.0, "b_w": 1.2}
+    with pytest.raises(ConfigError, match=r"controller\.b_w: must be > 0, got 0"):
+        load_config(_write(tmp_path, "controller:\n  type: neural_bounded\n  b_w: 0\n"))
+
+
 def test_flags_override_the_file(tmp_path: Path) -> None:
     path = _write(tmp_path, "loop:\n  rate_hz: 20\n")
     args = run_cli._parser("run").parse_args(

@@ -1,4 +1,5 @@
-"""The trackers: neural (eqs 9-11), backstepping (eq 26), pure pursuit, and the factory."""
+"""The trackers: neural (eqs 9-11), neural_bounded, backstepping (eq 26), pure pursuit, and
+the factory (the bounded kind's own claims: test_trackers_bounded.py)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ from hypothesis import strategies as st
 from neurotrack.controllers import (
     TRACKER_KINDS,
     BacksteppingParams,
+    NeuralBoundedParams,
+    NeuralBoundedState,
     NeuralParams,
     NeuralState,
     NeuralTracker,
@@ -19,6 +22,7 @@ from neurotrack.controllers import (
     RampState,
     backstepping_step,
     make_tracker,
+    neural_bounded_step,
     neural_law,
     neural_step,
     pure_pursuit_step,
@@ -102,10 +106,11 @@ def test_the_ramp_scales_both_feedforward_velocities() -> None:
 @pytest.mark.parametrize("kind", TRACKER_KINDS)
 def test_pure_steps_and_tracker_objects_give_the_same_commands(kind: str) -> None:
     tracker = make_tracker(kind, tau_s=0.2)
-    step_fn: Any = {"neural": neural_step, "backstepping": backstepping_step,
-                    "pure_pursuit": pure_pursuit_step}[kind]
+    step_fn: Any = {"neural": neural_step, "neural_bounded": neural_bounded_step,
+                    "backstepping": backstepping_step, "pure_pursuit": pure_pursuit_step}[kind]
     params: Any = getattr(tracker, "params")  # noqa: B009
-    state: Any = NeuralState() if kind == "neural" else RampState()
+    state: Any = {"neural": NeuralState(), "neural_bounded": NeuralBoundedState()}.get(
+        kind, RampState())
     robot = Pose(0.3, -0.2, 0.4)
     for k in range(20):
         desired = DesiredState(0.1 * k, 0.05 * k, 0.2, 1.0, 0.3)
@@ -153,10 +158,14 @@ def test_extreme_but_finite_inputs_give_a_finite_command_or_a_clear_error(kind: 
         tracker.step(Pose(-1.7e308, 0.0, 0.0), DesiredState(1.7e308, 0.0, 0.0, 1.0, 0.0), DT)
     with pytest.raises(ValueError, match="overflows"):
         tracker.step(Pose(0.0, 0.0, -1.7e308), DesiredState(0.0, 0.0, 1.7e308, 1.0, 0.0), DT)
-    if kind != "pure_pursuit":  # (its w = 2 v sin(alpha) / d cannot overflow here)
+    far_left = (Pose(0.0, -1e300, 0.0), DesiredState(0.0, 1e300, 0.0, 1e10, 0.0), 1.0)
+    if kind in ("neural", "backstepping"):
         with pytest.raises(ValueError, match="overflows"):  # w = k2 vd eL overflows
-            make_tracker(kind, tau_s=0.0).step(
-                Pose(0.0, -1e300, 0.0), DesiredState(0.0, 1e300, 0.0, 1e10, 0.0), 1.0)
+            make_tracker(kind, tau_s=0.0).step(*far_left)
+    elif kind == "neural_bounded":  # its turn neuron saturates instead: w stays <= b_w
+        bounded = make_tracker(kind, tau_s=0.0)
+        bounded.step(*far_left)
+        assert bounded.step(*far_left).w == pytest.approx(NeuralBoundedParams().b_w)
     cmd = tracker.step(Pose(-1e300, 0.0, 0.0), DesiredState(1e300, 0.0, 0.0, 1.0, 0.0), DT)
     assert math.isfinite(cmd.v)
     assert math.isfinite(cmd.w)
@@ -263,7 +272,7 @@ def test_pure_pursuit_turns_fully_when_the_goal_is_behind() -> None:
 
 
 def test_make_tracker_lists_the_valid_kinds_for_an_unknown_one() -> None:
-    with pytest.raises(ValueError, match="neural, backstepping, pure_pursuit"):
+    with pytest.raises(ValueError, match="neural, neural_bounded, backstepping, pure_pursuit"):
         make_tracker("pid")
 
 
