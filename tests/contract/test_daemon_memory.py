@@ -2,19 +2,28 @@
 
 The fake vehicle implements our own interface (MemoryVehicle): it integrates the
 commands the daemon sends with an ideal unicycle, sends its pose at 50 Hz and a
-heartbeat at 2 Hz, on the daemon's (accelerated) clock.
+heartbeat at 2 Hz, on the daemon's clock.
+
+Both run on one :class:`~tests.virtual_time.VirtualTimeLoop`: idle waits are skipped
+and the loop's own CPU time counts ``CPU_SCALE`` times over, so a tick that computes
+too long is still late, but a busy machine delaying this process in real time is not
+seen at all (on the 8x real clock these tests saw stale poses that no rover would:
+`make test` failed under load). Paths are built in the daemon's worker thread, during
+which loop time runs ahead; waits are bounded in loop seconds and in real seconds.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import itertools
 import logging
 import math
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable, Coroutine
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import pytest
 from neurotrack.service.config import Config, load_config
@@ -27,10 +36,10 @@ from neurotrack.service.mission.store import MissionStore
 from neurotrack.service.transports.memory import MemoryVehicle
 
 from neurotrack.geometry import Command, Pose
-from neurotrack.link.clock import ScaledClock
 from neurotrack.waypoints import WaypointPath
+from tests.virtual_time import LoopClock, run_virtual, wait_until
 
-SPEEDUP = 8.0
+CPU_SCALE = 4.0  # loop seconds per CPU second: the tick's work counts four times over
 POSE_PERIOD_S = 0.02
 _names = itertools.count()
 
@@ -49,7 +58,7 @@ class FakeRover:
     pose_offset: tuple[float, float] = (0.0, 0.0)
     trace: list[tuple[float, float, float, float]] = field(default_factory=list)
 
-    async def run(self, clock: ScaledClock, stop: asyncio.Event) -> None:
+    async def run(self, clock: LoopClock, stop: asyncio.Event) -> None:
         t = clock.now()
         next_status = t
         for _ in range(1_000_000):
@@ -75,7 +84,7 @@ class FakeRover:
 
 def _config(tmp_path: Path, name: str, **overrides: object) -> Config:
     base: dict[str, object] = {
-        "link.url": f"memory:{name}", "link.gcs_url": None, "loop.speedup": SPEEDUP,
+        "link.url": f"memory:{name}", "link.gcs_url": None,
         "storage.state_dir": str(tmp_path / "state"),
     }
     base.update(overrides)
@@ -97,39 +106,65 @@ def _store_mission(config: Config, points: list[tuple[float, float]]) -> None:
 class Harness:
     daemon: Daemon
     rover: FakeRover
-    clock: ScaledClock
+    clock: LoopClock
     stop: asyncio.Event
     task: asyncio.Task[int]
 
-    async def wait_for(self, predicate: object, timeout_s: float) -> None:
-        """Poll a condition with a real-time deadline."""
-        assert callable(predicate)
-        async with asyncio.timeout(timeout_s):
-            while not predicate():
-                if self.task.done():
-                    raise AssertionError(f"daemon ended early: {self.task.result()}")
-                await asyncio.sleep(0.01)
+    async def wait_for(self, predicate: Callable[[], bool], timeout_s: float | None) -> None:
+        """Wait until ``predicate()``: at most ``timeout_s`` loop seconds (None: no loop
+        bound, while a path is built), and never more than a minute of real time."""
+        def done() -> bool:
+            if self.task.done():
+                raise AssertionError(f"daemon ended early: {self.task.result()}")
+            return predicate()
+
+        await wait_until(done, timeout_s, "the condition")
+
+
+@contextlib.asynccontextmanager
+async def running(config: Config, name: str) -> AsyncIterator[Harness]:
+    """The daemon and the fake rover running on the loop's clock; stopped on the way out."""
+    clock = LoopClock()
+    rover = FakeRover(MemoryVehicle(name, clock))
+    daemon = Daemon(config, clock)
+    stop, rover_stop = asyncio.Event(), asyncio.Event()
+    rover_task = asyncio.create_task(rover.run(clock, rover_stop))
+    task = asyncio.create_task(daemon.run(stop))
+    try:
+        yield Harness(daemon, rover, clock, stop, task)
+    finally:
+        stop.set()
+        rover_stop.set()
+        await asyncio.wait_for(task, 5.0)
+        await asyncio.wait_for(rover_task, 5.0)
+
+
+def _run(main: Callable[[], Coroutine[Any, Any, None]]) -> None:
+    run_virtual(main, cpu_scale=CPU_SCALE)
+
+
+HarnessTest = Callable[[Harness], Coroutine[Any, Any, None]]
+Run = Callable[[HarnessTest], None]
 
 
 @pytest.fixture
-async def harness(tmp_path: Path, request: pytest.FixtureRequest) -> AsyncIterator[Harness]:
+def harness(tmp_path: Path, request: pytest.FixtureRequest) -> Run:
+    """harness(test): runs ``await test(h)`` against a daemon with the stored mission
+    (the default three-leg one, or the points given by indirect parametrisation)."""
     name = f"test-{next(_names)}"
     points = getattr(request, "param", [(3.0, 0.0), (3.0, 3.0), (0.0, 3.0)])
     config = _config(tmp_path, name)
     if points:
         _store_mission(config, points)
-    clock = ScaledClock(SPEEDUP)
-    rover = FakeRover(MemoryVehicle(name, clock))
-    daemon = Daemon(config, clock)
-    stop = asyncio.Event()
-    rover_stop = asyncio.Event()
-    rover_task = asyncio.create_task(rover.run(clock, rover_stop))
-    task = asyncio.create_task(daemon.run(stop))
-    yield Harness(daemon, rover, clock, stop, task)
-    stop.set()
-    rover_stop.set()
-    await asyncio.wait_for(task, 5.0)
-    await asyncio.wait_for(rover_task, 5.0)
+
+    def run(test: HarnessTest) -> None:
+        async def main() -> None:
+            async with running(config, name) as h:
+                await test(h)
+
+        _run(main)
+
+    return run
 
 
 def _limits_hold(daemon: Daemon, rover: FakeRover) -> None:
@@ -148,7 +183,7 @@ def _no_jumps(daemon: Daemon, stamped: list[tuple[float, Command]]) -> None:
 
     The guard limits the change per tick to accel * (ticks elapsed * period). The
     stamps are taken at send time: tick start (jitter < one period) plus the tick's
-    compute time, which the 8x clock magnifies; hence two periods of slack.
+    compute time, which the loop's CPU_SCALE magnifies; hence two periods of slack.
     """
     lim, period = daemon.config.limits, 1.0 / daemon.config.loop.rate_hz
     for (ta, a), (tb, b) in itertools.pairwise(stamped):
@@ -157,174 +192,171 @@ def _no_jumps(daemon: Daemon, stamped: list[tuple[float, Command]]) -> None:
         assert abs(b.w - a.w) <= lim.max_yaw_accel_rad_s2 * slack_s + 1e-9, (ta, a, tb, b)
 
 
-async def test_stored_mission_is_driven_to_the_end_and_the_rover_holds_there(
-        harness: Harness) -> None:
-    h = harness
-    await h.wait_for(lambda: h.daemon.state is State.TRACKING, 10.0)
-    await h.wait_for(lambda: h.daemon.state is State.HOLDING, 40.0)
-    assert h.daemon.control.safety.reason == "mission complete"
-    assert math.hypot(h.rover.x - 0.0, h.rover.y - 3.0) < 0.3
-    for wx, wy in [(3.0, 0.0), (3.0, 3.0), (0.0, 3.0)]:
-        closest = min(math.hypot(x - wx, y - wy) for _, x, y, _ in h.rover.trace)
-        assert closest < 0.5, f"passed waypoint ({wx}, {wy}) at {closest:.2f} m"
-    _limits_hold(h.daemon, h.rover)
-    first_moving = next(c for _, c in h.rover.vehicle.commands if c.v != 0.0)
-    assert abs(first_moving.v) < 0.05, "the first command must start from rest"
+def test_stored_mission_is_driven_to_the_end_and_the_rover_holds_there(harness: Run) -> None:
+    async def test(h: Harness) -> None:
+        await h.wait_for(lambda: h.daemon.state is State.TRACKING, 10.0)
+        await h.wait_for(lambda: h.daemon.state is State.HOLDING, 40.0)
+        assert h.daemon.control.safety.reason == "mission complete"
+        assert math.hypot(h.rover.x - 0.0, h.rover.y - 3.0) < 0.3
+        for wx, wy in [(3.0, 0.0), (3.0, 3.0), (0.0, 3.0)]:
+            closest = min(math.hypot(x - wx, y - wy) for _, x, y, _ in h.rover.trace)
+            assert closest < 0.5, f"passed waypoint ({wx}, {wy}) at {closest:.2f} m"
+        _limits_hold(h.daemon, h.rover)
+        first_moving = next(c for _, c in h.rover.vehicle.commands if c.v != 0.0)
+        assert abs(first_moving.v) < 0.05, "the first command must start from rest"
+
+    harness(test)
 
 
-async def test_stale_pose_brings_the_rover_to_a_stop_and_it_resumes_from_rest(
-        harness: Harness) -> None:
-    h = harness
-    await h.wait_for(lambda: h.daemon.state is State.TRACKING, 10.0)
-    await h.wait_for(lambda: h.rover.vehicle.last_command is not None
-                     and h.rover.vehicle.last_command.v > 0.3, 10.0)
-    h.rover.send_poses = False
-    lost_at = h.clock.now()
-    await h.wait_for(lambda: h.daemon.state is State.HOLDING, 10.0)
-    stopped = [t for t, c in h.rover.vehicle.commands if t > lost_at and c.v == 0.0]
-    lim = h.daemon.config.limits
-    assert stopped[0] - lost_at <= (h.daemon.config.safety.pose_timeout_s
-                                    + lim.max_speed_mps / lim.max_accel_mps2 + 0.2)
-    resumed_at = h.clock.now()
-    h.rover.send_poses = True
-    await h.wait_for(lambda: h.daemon.state is State.TRACKING, 10.0)
-    await h.wait_for(lambda: h.clock.now() > resumed_at + 1.0, 10.0)
-    after = [(t, c) for t, c in h.rover.vehicle.commands if t > resumed_at]
-    first_moving = next(c for _, c in after if c.v != 0.0)
-    assert first_moving.v < 0.05, "resume must start from rest"
-    _no_jumps(h.daemon, after)
+def test_stale_pose_brings_the_rover_to_a_stop_and_it_resumes_from_rest(harness: Run) -> None:
+    async def test(h: Harness) -> None:
+        await h.wait_for(lambda: h.daemon.state is State.TRACKING, 10.0)
+        await h.wait_for(lambda: h.rover.vehicle.last_command is not None
+                         and h.rover.vehicle.last_command.v > 0.3, 10.0)
+        h.rover.send_poses = False
+        lost_at = h.clock.now()
+        await h.wait_for(lambda: h.daemon.state is State.HOLDING, 10.0)
+        stopped = [t for t, c in h.rover.vehicle.commands if t > lost_at and c.v == 0.0]
+        lim = h.daemon.config.limits
+        assert stopped[0] - lost_at <= (h.daemon.config.safety.pose_timeout_s
+                                        + lim.max_speed_mps / lim.max_accel_mps2 + 0.2)
+        resumed_at = h.clock.now()
+        h.rover.send_poses = True
+        await h.wait_for(lambda: h.daemon.state is State.TRACKING, 10.0)
+        await h.wait_for(lambda: h.clock.now() > resumed_at + 1.0, 10.0)
+        after = [(t, c) for t, c in h.rover.vehicle.commands if t > resumed_at]
+        first_moving = next(c for _, c in after if c.v != 0.0)
+        assert first_moving.v < 0.05, "resume must start from rest"
+        _no_jumps(h.daemon, after)
+
+    harness(test)
 
 
-async def test_leaving_guided_stops_commanding_motion_at_once_and_goes_idle(
-        harness: Harness) -> None:
-    h = harness
-    await h.wait_for(lambda: h.rover.vehicle.last_command is not None
-                     and h.rover.vehicle.last_command.v > 0.3, 15.0)
-    h.rover.guided = False
-    await h.wait_for(lambda: h.daemon.state is State.IDLE, 5.0)
-    left_at = h.clock.now()
-    await h.wait_for(lambda: h.clock.now() > left_at + 0.5, 5.0)
-    later = [c for t, c in h.rover.vehicle.commands if t > left_at]
-    assert later
-    assert all(c.v == 0.0 and c.w == 0.0 for c in later)
-    assert h.daemon.control.safety.reason == "vehicle in MANUAL, not GUIDED"
-    assert h.rover.vehicle.channel.engage_requests == 0, "never re-engages without auto_engage"
+def test_leaving_guided_stops_commanding_motion_at_once_and_goes_idle(harness: Run) -> None:
+    async def test(h: Harness) -> None:
+        await h.wait_for(lambda: h.rover.vehicle.last_command is not None
+                         and h.rover.vehicle.last_command.v > 0.3, 15.0)
+        h.rover.guided = False
+        await h.wait_for(lambda: h.daemon.state is State.IDLE, 5.0)
+        left_at = h.clock.now()
+        await h.wait_for(lambda: h.clock.now() > left_at + 0.5, 5.0)
+        later = [c for t, c in h.rover.vehicle.commands if t > left_at]
+        assert later
+        assert all(c.v == 0.0 and c.w == 0.0 for c in later)
+        assert h.daemon.control.safety.reason == "vehicle in MANUAL, not GUIDED"
+        assert h.rover.vehicle.channel.engage_requests == 0, "never re-engages without auto_engage"
+
+    harness(test)
 
 
-async def test_pose_jump_is_rejected_counted_and_stops_the_rover(harness: Harness) -> None:
-    h = harness
-    await h.wait_for(lambda: h.rover.vehicle.last_command is not None
-                     and h.rover.vehicle.last_command.v > 0.3, 15.0)
-    h.rover.pose_offset = (5.0, 0.0)
-    await h.wait_for(lambda: h.daemon.state is State.HOLDING, 10.0)
-    assert h.daemon.rejected_poses > 0
-    assert "jumped" in (h.daemon.control.safety.reason or "")
+def test_pose_jump_is_rejected_counted_and_stops_the_rover(harness: Run) -> None:
+    async def test(h: Harness) -> None:
+        await h.wait_for(lambda: h.rover.vehicle.last_command is not None
+                         and h.rover.vehicle.last_command.v > 0.3, 15.0)
+        h.rover.pose_offset = (5.0, 0.0)
+        await h.wait_for(lambda: h.daemon.state is State.HOLDING, 10.0)
+        assert h.daemon.rejected_poses > 0
+        assert "jumped" in (h.daemon.control.safety.reason or "")
+
+    harness(test)
 
 
-async def test_stop_event_streams_zero_setpoints_and_returns_zero_quickly(
-        harness: Harness) -> None:
-    h = harness
-    await h.wait_for(lambda: h.rover.vehicle.last_command is not None
-                     and h.rover.vehicle.last_command.v > 0.3, 15.0)
-    loop = asyncio.get_running_loop()
-    began = loop.time()
-    h.stop.set()
-    status = await asyncio.wait_for(h.task, 2.0)
-    assert status == 0
-    assert loop.time() - began < 1.0
-    tail = h.rover.vehicle.commands[-3:]
-    assert all(c.v == 0.0 and c.w == 0.0 for _, c in tail)
+def test_stop_event_streams_zero_setpoints_and_returns_zero_quickly(harness: Run) -> None:
+    async def test(h: Harness) -> None:
+        await h.wait_for(lambda: h.rover.vehicle.last_command is not None
+                         and h.rover.vehicle.last_command.v > 0.3, 15.0)
+        loop = asyncio.get_running_loop()
+        began = loop.time()
+        h.stop.set()
+        status = await asyncio.wait_for(h.task, 2.0)
+        assert status == 0
+        assert loop.time() - began < 1.0
+        tail = h.rover.vehicle.commands[-3:]
+        assert all(c.v == 0.0 and c.w == 0.0 for _, c in tail)
+
+    harness(test)
 
 
 @pytest.mark.parametrize("harness", [[]], indirect=True)
-async def test_new_mission_while_tracking_takes_over_without_a_jump(harness: Harness) -> None:
-    h = harness
-    await h.wait_for(h.daemon.ready.is_set, 10.0)
-    assert h.daemon.state is State.IDLE
-    first = _mission([(6.0, 0.0)])
-    h.daemon._on_mission(first)
-    await h.wait_for(lambda: h.rover.vehicle.last_command is not None
-                     and h.rover.vehicle.last_command.v > 0.5, 15.0)
-    switch_at = h.clock.now()
-    second = _mission([(h.rover.x + 2.0, 2.0), (h.rover.x + 2.0, 5.0)])
-    h.daemon._on_mission(second)
-    await h.wait_for(lambda: h.clock.now() > switch_at + 1.0, 5.0)
-    around = [(t, c) for t, c in h.rover.vehicle.commands if switch_at - 0.5 < t < switch_at + 1]
-    _no_jumps(h.daemon, around)
-    assert min(c.v for _, c in around) > 0.2, "the takeover must not stop the rover"
-    assert h.daemon.state is State.TRACKING
+def test_new_mission_while_tracking_takes_over_without_a_jump(harness: Run) -> None:
+    async def test(h: Harness) -> None:
+        await h.wait_for(h.daemon.ready.is_set, 10.0)
+        assert h.daemon.state is State.IDLE
+        first = _mission([(6.0, 0.0)])
+        h.daemon._on_mission(first)
+        await h.wait_for(lambda: h.rover.vehicle.last_command is not None
+                         and h.rover.vehicle.last_command.v > 0.5, 15.0)
+        switch_at = h.clock.now()
+        second = _mission([(h.rover.x + 2.0, 2.0), (h.rover.x + 2.0, 5.0)])
+        h.daemon._on_mission(second)
+        await h.wait_for(lambda: h.clock.now() > switch_at + 1.0, 5.0)
+        around = [(t, c) for t, c in h.rover.vehicle.commands
+                  if switch_at - 0.5 < t < switch_at + 1]
+        _no_jumps(h.daemon, around)
+        assert min(c.v for _, c in around) > 0.2, "the takeover must not stop the rover"
+        assert h.daemon.state is State.TRACKING
+
+    harness(test)
 
 
-async def test_a_corrupt_mission_store_stops_start_up_naming_the_file(tmp_path: Path) -> None:
+def test_a_corrupt_mission_store_stops_start_up_naming_the_file(tmp_path: Path) -> None:
     config = _config(tmp_path, f"test-{next(_names)}")
     config.storage.mission_path.parent.mkdir(parents=True)
     config.storage.mission_path.write_text("{not json")
-    daemon = Daemon(config, ScaledClock(SPEEDUP))
-    with pytest.raises(InitializationError, match=r"mission\.json"):
-        await daemon.run(asyncio.Event())
+    daemon = Daemon(config, LoopClock())
+
+    async def main() -> None:
+        with pytest.raises(InitializationError, match=r"mission\.json"):
+            await daemon.run(asyncio.Event())
+
+    _run(main)
     assert not daemon.transport.is_open, "the link must not be opened with a bad store"
 
 
 @pytest.mark.parametrize("kind", ["backstepping", "pure_pursuit"])
-async def test_the_configured_controller_drives_the_mission(tmp_path: Path, kind: str) -> None:
+def test_the_configured_controller_drives_the_mission(tmp_path: Path, kind: str) -> None:
     name = f"test-{next(_names)}"
     config = _config(tmp_path, name, **{"controller.type": kind})
     _store_mission(config, [(3.0, 0.0), (3.0, 2.0)])
-    clock = ScaledClock(SPEEDUP)
-    rover = FakeRover(MemoryVehicle(name, clock))
-    daemon = Daemon(config, clock)
-    assert daemon.control.tracker.name == kind
-    stop, rover_stop = asyncio.Event(), asyncio.Event()
-    rover_task = asyncio.create_task(rover.run(clock, rover_stop))
-    task = asyncio.create_task(daemon.run(stop))
-    h = Harness(daemon, rover, clock, stop, task)
-    try:
-        await h.wait_for(lambda: daemon.state is State.HOLDING, 30.0)
-        assert daemon.control.safety.reason == "mission complete"
-        assert math.hypot(rover.x - 3.0, rover.y - 2.0) < 0.3
-        _limits_hold(daemon, rover)
-    finally:
-        stop.set()
-        rover_stop.set()
-        await asyncio.wait_for(task, 5.0)
-        await asyncio.wait_for(rover_task, 5.0)
+
+    async def main() -> None:
+        async with running(config, name) as h:
+            assert h.daemon.control.tracker.name == kind
+            await h.wait_for(lambda: h.daemon.state is State.HOLDING, 30.0)
+            assert h.daemon.control.safety.reason == "mission complete"
+            assert math.hypot(h.rover.x - 3.0, h.rover.y - 2.0) < 0.3
+            _limits_hold(h.daemon, h.rover)
+
+    _run(main)
 
 
-async def test_a_long_mission_starts_without_a_stale_pose_stop(
+def test_a_long_mission_starts_without_a_stale_pose_stop(
         tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    # Building this path takes far longer than the pose timeout in clock time (checked
-    # below); built inside a tick, it made the next tick see a stale pose and stop.
+    # Building this path costs far more than the pose timeout in loop time (checked
+    # below: its CPU time, CPU_SCALE times over); built inside a tick, it made the next
+    # tick see a stale pose and stop.
     points = [(2.0 + 2.0 * i, 0.8 * (i % 2)) for i in range(2000)]
     name = f"test-{next(_names)}"
-    speedup = 4.0  # not SPEEDUP: an overloaded machine must not make the poses stale
-    config = _config(tmp_path, name, **{"loop.speedup": speedup})
+    config = _config(tmp_path, name)
     _store_mission(config, points)
-    began = time.perf_counter()
+    began = time.thread_time()
     WaypointPath.build([(0.0, 0.0), *points], build_control(config).path_limits)
-    build_clock_s = (time.perf_counter() - began) * speedup
+    build_clock_s = (time.thread_time() - began) * CPU_SCALE
     assert build_clock_s > config.safety.pose_timeout_s, "the test needs a slower build"
     caplog.set_level(logging.INFO, logger="neurotrack.daemon")
-    clock = ScaledClock(speedup)
-    rover = FakeRover(MemoryVehicle(name, clock))
-    daemon = Daemon(config, clock)
-    stop, rover_stop = asyncio.Event(), asyncio.Event()
-    rover_task = asyncio.create_task(rover.run(clock, rover_stop))
-    task = asyncio.create_task(daemon.run(stop))
-    h = Harness(daemon, rover, clock, stop, task)
-    try:
-        await h.wait_for(lambda: rover.x > 2.0, 30.0)  # started, and 2 m down the path
-        assert daemon.state is State.TRACKING
-        states = [r.getMessage() for r in caplog.records if "event=state" in r.getMessage()]
-        assert states, "no state changes were logged"
-        assert not [s for s in states if "new=stopping" in s], states
-        assert daemon.control.path_builds == 1
-        # Setpoints kept streaming while the path was built (a worker thread shares
-        # the GIL, so ticks may slip by a switch interval, 5 ms real = 20 ms here).
-        stamps = [t for t, _ in rover.vehicle.commands]
-        assert max(b - a for a, b in itertools.pairwise(stamps)) < 0.5 * build_clock_s
-        assert max(b - a for a, b in itertools.pairwise(stamps)) < config.safety.pose_timeout_s
-    finally:
-        stop.set()
-        rover_stop.set()
-        await asyncio.wait_for(task, 5.0)
-        await asyncio.wait_for(rover_task, 5.0)
+
+    async def main() -> None:
+        async with running(config, name) as h:
+            # No loop-time bound: while the worker thread builds, loop time runs ahead.
+            await h.wait_for(lambda: h.rover.x > 2.0, None)  # started, and 2 m down the path
+            assert h.daemon.state is State.TRACKING
+            states = [r.getMessage() for r in caplog.records if "event=state" in r.getMessage()]
+            assert states, "no state changes were logged"
+            assert not [s for s in states if "new=stopping" in s], states
+            assert h.daemon.control.path_builds == 1
+            # Setpoints kept streaming while the path was built.
+            stamps = [t for t, _ in h.rover.vehicle.commands]
+            assert max(b - a for a, b in itertools.pairwise(stamps)) < 0.5 * build_clock_s
+            assert max(b - a for a, b in itertools.pairwise(stamps)) < config.safety.pose_timeout_s
+
+    _run(main)

@@ -18,6 +18,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
+from tests.virtual_time import run_virtual
+
 # ---------------------------------------------------------------------- helpers
 
 
@@ -229,16 +231,23 @@ async def test_close_is_idempotent_releases_the_socket_and_stops_the_heartbeat()
         await link.open()
 
 
-async def test_heartbeat_is_sent_at_the_configured_rate() -> None:
+def test_heartbeat_is_sent_at_the_configured_rate() -> None:
+    # On virtual time (tests/virtual_time.py): the link's 10 Hz timer and our 1.05 s
+    # wait run on the same loop clock, which a busy machine does not move; on the real
+    # clock this counted 8..12 beats and still failed under load.
     server = mavutil.mavlink_connection("udpin:127.0.0.1:0")
     port = server.port.getsockname()[1]
-    try:
+
+    async def main() -> None:
         async with MavlinkLink(f"udpout:127.0.0.1:{port}", name="x", heartbeat_rate_hz=10.0):
             await asyncio.sleep(1.05)
+
+    try:
+        run_virtual(main)
         beats = 0
-        while (msg := server.recv_msg()) is not None:
+        while (msg := server.recv_msg()) is not None:  # loopback: queued when sent
             beats += msg.get_type() == "HEARTBEAT"
-        assert 8 <= beats <= 12  # 10 Hz for ~1 s, one at open
+        assert beats == 11  # one at open, then one every 0.1 s up to 1.0 s
     finally:
         server.close()
 

@@ -31,6 +31,7 @@ from neurotrack.service.transports.base import (
 from neurotrack.geometry import Command, Pose
 from neurotrack.link.clock import ScaledClock
 from tests.contract.test_transport_contract import FakeAutopilot, mavlink, mavlink_options, mavutil
+from tests.virtual_time import run_virtual
 
 LPN = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
 ATT = mavlink.MAVLINK_MSG_ID_ATTITUDE
@@ -99,16 +100,36 @@ async def test_open_requests_position_and_attitude_at_the_configured_rate(make: 
         assert (msg.target_system, msg.target_component) == (1, 1)
 
 
-async def test_re_requests_the_interval_when_a_gcs_lowers_the_rate(make: Make) -> None:
-    transport, peer = await make(fake={"stream": True}, rerequest_interval_s=0.5)
-    await wait_for(lambda: peer.intervals_s.get(LPN) == pytest.approx(0.05), what="20 Hz")
-    await asyncio.sleep(2.0)  # the stream runs at the requested rate: no new request
-    settled = len(peer.interval_requests(LPN))
-    assert settled == 1
-    peer.intervals_s[LPN] = 1.0  # a ground station overwrites our rate with 1 Hz
-    await wait_for(lambda: len(peer.interval_requests(LPN)) > settled, what="a re-request")
-    await wait_for(lambda: peer.intervals_s[LPN] == pytest.approx(0.05), what="20 Hz again")
-    assert transport.counters.extra.get("autopilot_reboots", 0) == 0
+def test_re_requests_the_interval_when_a_gcs_lowers_the_rate() -> None:
+    # On virtual time (tests/virtual_time.py): both ends read the loop's clock, so the
+    # stream runs at exactly 20 Hz as the transport measures it, however busy the
+    # machine is; on the real clock a loaded machine slowed the stream and a correct
+    # re-request made this fail.
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        transport = MavlinkTransport(mavlink_options(rerequest_interval_s=0.5, clock=loop.time))
+        peer = FakeAutopilot(lambda: transport.link.local_port, stream=True,
+                             monotonic=loop.time)
+        try:
+            opening = asyncio.create_task(transport.open())
+            await peer.start()
+            await asyncio.wait_for(opening, 10.0)
+            await wait_for(lambda: peer.intervals_s.get(LPN) == pytest.approx(0.05),
+                           what="20 Hz")
+            await asyncio.sleep(2.0)  # 2 s of loop time at the requested rate: no new request
+            settled = len(peer.interval_requests(LPN))
+            assert settled == 1
+            peer.intervals_s[LPN] = 1.0  # a ground station overwrites our rate with 1 Hz
+            await wait_for(lambda: len(peer.interval_requests(LPN)) > settled,
+                           what="a re-request")
+            await wait_for(lambda: peer.intervals_s[LPN] == pytest.approx(0.05),
+                           what="20 Hz again")
+            assert transport.counters.extra.get("autopilot_reboots", 0) == 0
+        finally:
+            await transport.close()
+            await peer.stop()
+
+    run_virtual(main)
 
 
 async def test_keeps_re_requesting_while_the_autopilot_ignores_the_request(make: Make) -> None:

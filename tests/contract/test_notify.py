@@ -6,8 +6,9 @@ from __future__ import annotations
 import asyncio
 import os
 import socket
+import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -90,30 +91,48 @@ def test_a_dead_socket_is_counted_not_fatal(tmp_path: Path) -> None:
     assert notifier.errors == 1
 
 
+async def _until(condition: Callable[[], bool], what: str, timeout_s: float = 30.0) -> None:
+    """Wait for ``condition`` (generous real-time bound: this is a net, not a claim)."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"{what}: not within {timeout_s} s"
+        await asyncio.sleep(0.01)
+
+
 async def test_the_daemon_says_ready_once_up_and_pings_only_while_ticking(
         path_socket: tuple[str, socket.socket], tmp_path: Path) -> None:
+    # Synced on events (READY, 50 completed ticks, the task's end), not on a time window;
+    # the rate bounds are stated per tick and per real second of the whole run, so a
+    # loaded machine (slow or skipped ticks) cannot make them fail.
     address, sock = path_socket
     config = load_config(None, {"link.url": "memory:notify-test", "link.gcs_url": None,
                                 "storage.state_dir": str(tmp_path / "state")})
     notifier = Notifier({"NOTIFY_SOCKET": address, "WATCHDOG_USEC": "100000"})
+    half_interval_s = 0.05  # a ping at most every WATCHDOG_USEC / 2
     daemon = Daemon(config, ScaledClock(), notifier=notifier)
     messages: list[str] = []
     sock.setblocking(False)
     loop = asyncio.get_running_loop()
     loop.add_reader(sock.fileno(), lambda: messages.append(sock.recv(4096).decode()))
     stop = asyncio.Event()
+    began = time.monotonic()
     task = asyncio.create_task(daemon.run(stop))
     try:
-        await asyncio.wait_for(daemon.ready.wait(), 10.0)
-        await asyncio.sleep(0.5)
+        await asyncio.wait_for(daemon.ready.wait(), 30.0)
+        await _until(lambda: daemon.stats.ticks >= 50 and messages.count("WATCHDOG=1") >= 4,
+                     "50 ticks and 4 watchdog pings")
         stop.set()
-        assert await asyncio.wait_for(task, 5.0) == 0
-        await asyncio.sleep(0.05)
+        assert await asyncio.wait_for(task, 10.0) == 0
+        ran_s = time.monotonic() - began
     finally:
         loop.remove_reader(sock.fileno())
-    messages += _drain(sock)
+    messages += _drain(sock)  # AF_UNIX datagrams are queued when sendto returns
     assert messages[0].startswith("READY=1\nSTATUS=state=idle")
-    pings = messages.count("WATCHDOG=1")
-    assert 4 <= pings <= 12  # every 50 ms of a 0.5 s run, ticks completing at 50 Hz
     assert messages[-1] == "STOPPING=1"
-    assert daemon.stats.ticks >= 15
+    assert "WATCHDOG=1" not in messages[messages.index("STOPPING=1"):], "a ping after stopping"
+    pings, ticks = messages.count("WATCHDOG=1"), daemon.stats.ticks
+    assert pings <= ticks, "only completed ticks ping"
+    assert pings <= 1 + ran_s / half_interval_s, "pings more often than half the interval"
+    # At most 5 ticks fall in one half interval (late ticks are skipped, never bunched),
+    # so rare pings (every 10th tick, once a second) fail this whatever the load.
+    assert pings >= ticks / 5 - 1, (pings, ticks)

@@ -29,10 +29,12 @@ async def test_telemetry_reaches_a_ground_station_over_udp_from_1_191() -> None:
     )
     try:
         gcs.mav.heartbeat_send(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        await asyncio.sleep(0.1)  # udpin replies only to peers it has heard
+        deadline = time.monotonic() + 10.0
+        while link.last_heard_s(255, 190) is None:  # udpin replies only to peers it has heard
+            assert time.monotonic() < deadline, "the link never heard the ground station"
+            await asyncio.sleep(0.005)
         Telemetry([link]).publish(TRACKING, now=1.0)
         got: dict[str, Any] = {}
-        deadline = time.monotonic() + 5.0
         while len(got) < len(NAMES) and time.monotonic() < deadline:
             msg = gcs.recv_msg()
             if msg is None:

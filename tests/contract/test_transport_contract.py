@@ -258,7 +258,8 @@ class FakeAutopilot(TransportPeer):
     ``arm_refusals`` arms with ACK FAILED + STATUSTEXT, ignoring the first
     ``silent_mode_ignores`` mode sets after ACKing them, as a booting vehicle
     does), REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN); streams LOCAL_POSITION_NED +
-    ATTITUDE of ``pose`` if ``stream`` (1 Hz until asked otherwise).
+    ATTITUDE of ``pose`` if ``stream`` (1 Hz until asked otherwise). Its periods and
+    boot clock run on ``monotonic`` (the loop's clock under a virtual-time loop).
     """
 
     def __init__(
@@ -273,8 +274,10 @@ class FakeAutopilot(TransportPeer):
         honour_intervals: bool = True,
         arm_refusals: int = 0,
         silent_mode_ignores: int = 0,
+        monotonic: Callable[[], float] = time.monotonic,
     ) -> None:
         self._port = port
+        self._now = monotonic
         self.system, self.component = system, component
         self.signing_key = signing_key
         self.heartbeat_period_s = heartbeat_period_s
@@ -290,7 +293,7 @@ class FakeAutopilot(TransportPeer):
         self.commands: asyncio.Queue[Any] = asyncio.Queue()
         self.conn: Any = None
         self._task: asyncio.Task[None] | None = None
-        self._boot_t0 = time.monotonic()
+        self._boot_t0 = monotonic()
         self._next_send: dict[str, float] = {}
 
     # -- TransportPeer
@@ -333,11 +336,11 @@ class FakeAutopilot(TransportPeer):
     # -- behaviour
 
     def boot_ms(self) -> int:
-        return int((time.monotonic() - self._boot_t0) * 1000)
+        return int((self._now() - self._boot_t0) * 1000)
 
     def reboot(self) -> None:
         """Forget requested intervals and restart the boot clock, as a reboot does."""
-        self._boot_t0 = time.monotonic()
+        self._boot_t0 = self._now()
         self.intervals_s.clear()
 
     def commands_long(self, command: int) -> list[Any]:
@@ -369,7 +372,7 @@ class FakeAutopilot(TransportPeer):
 
     async def _run(self) -> None:
         while True:
-            now = time.monotonic()
+            now = self._now()
             if self._due("heartbeat", self.heartbeat_period_s, now):
                 self._heartbeat()
             if self.stream:
