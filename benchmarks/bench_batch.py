@@ -3,9 +3,9 @@
 One robot-step = one controller step and one rover-model step for one robot (plus
 the per-robot error/command statistics ``run_batch`` keeps). Measured in one run:
 
-* ``run_batch`` at N = 100 000 robots (paper circle, dt = 0.01 s), neural and
-  backstepping, ideal actuators (the vectorised fast path), and the neural tracker
-  with a lagging, acceleration-limited rover (the general Simpson path);
+* ``run_batch`` at N = 100 000 robots (paper circle, dt = 0.01 s), neural,
+  neural_bounded and backstepping, ideal actuators (the vectorised fast path), and the
+  neural tracker with a lagging, acceleration-limited rover (the general Simpson path);
 * the baseline: a naive Python loop over the scalar path (``Tracker.step`` +
   ``step_rover`` per robot per step) on N = 50 robots, whose per-robot-step rate is
   extrapolated to N = 100 000 (it is linear in N; running it at 100 000 would take
@@ -25,8 +25,20 @@ import time
 
 import numpy as np
 
-from neurotrack.batch import BatchBacksteppingParams, BatchNeuralParams, run_batch
-from neurotrack.controllers import BacksteppingParams, NeuralParams, NeuralTracker
+from neurotrack.batch import (
+    BatchBacksteppingParams,
+    BatchKind,
+    BatchNeuralBoundedParams,
+    BatchNeuralParams,
+    BatchParams,
+    run_batch,
+)
+from neurotrack.controllers import (
+    BacksteppingParams,
+    NeuralBoundedParams,
+    NeuralParams,
+    NeuralTracker,
+)
 from neurotrack.geometry import Pose
 from neurotrack.reference import CircleReference
 from neurotrack.rover import RoverLimits, RoverParams, RoverState, step_rover
@@ -58,15 +70,17 @@ def _naive_rate(n: int, steps: int) -> float:
     return n * (steps + 1) / (time.perf_counter() - t0)
 
 
-def _batch_rate(kind: str, n: int, seconds: float, rover: RoverParams) -> float:
+def _batch_rate(kind: BatchKind, n: int, seconds: float, rover: RoverParams) -> float:
     ref = CircleReference((0.0, 0.0), 1.0, 1.0)
-    params: BatchNeuralParams | BatchBacksteppingParams = (
-        BatchNeuralParams.of(PAPER_CIRCLE) if kind == "neural"
-        else BatchBacksteppingParams.of(BacksteppingParams(tau_s=0.05)))
+    params: BatchParams = {
+        "neural": lambda: BatchNeuralParams.of(PAPER_CIRCLE),
+        "neural_bounded": lambda: BatchNeuralBoundedParams.of(
+            NeuralBoundedParams(k2=2.0, k3=4.0, tau_s=0.05)),
+        "backstepping": lambda: BatchBacksteppingParams.of(BacksteppingParams(tau_s=0.05)),
+    }[kind]()
     starts = _starts(n)
     t0 = time.perf_counter()
-    run_batch("neural" if kind == "neural" else "backstepping", params, ref, rover, starts,
-              DT, seconds)
+    run_batch(kind, params, ref, rover, starts, DT, seconds)
     elapsed = time.perf_counter() - t0
     return n * (round(seconds / DT) + 1) / elapsed
 
@@ -83,6 +97,8 @@ def main() -> None:
         "naive scalar loop (N = 50, extrapolated)": lambda: _naive_rate(50, steps),
         "run_batch neural, ideal rover": lambda: _batch_rate("neural", args.robots,
                                                              args.seconds, RoverParams()),
+        "run_batch neural_bounded, ideal rover": lambda: _batch_rate(
+            "neural_bounded", args.robots, args.seconds, RoverParams()),
         "run_batch backstepping, ideal rover": lambda: _batch_rate(
             "backstepping", args.robots, args.seconds, RoverParams()),
         "run_batch neural, lag k=5 + limits": lambda: _batch_rate(
@@ -102,7 +118,8 @@ def main() -> None:
     for name, rates in samples.items():
         rate = statistics.median(rates)
         ratio = statistics.median(r / b for r, b in zip(rates, base, strict=True))
-        meets = ("met" if rate >= TARGET else "missed") if "neural, ideal" in name else ""
+        judged = name == "run_batch neural, ideal rover"
+        meets = ("met" if rate >= TARGET else "missed") if judged else ""
         print(f"| {name} | {rate / 1e6:.2f} M | {ratio:.0f}x | {meets} |")
 
 

@@ -1,8 +1,9 @@
 """Tracker gains for N robots: each gain a scalar (shared) or an (N,) array.
 
-Checked like the scalar ``NeuralParams`` / ``BacksteppingParams`` (finite, > 0 or
->= 0 where zero is allowed, B = D for the neural tracker), with the index of the
-first bad value in the error, and stored read-only.
+Checked like the scalar ``NeuralParams`` / ``NeuralBoundedParams`` /
+``BacksteppingParams`` (finite, > 0 or >= 0 where zero is allowed, B = D for the
+neural trackers), with the index of the first bad value in the error, and stored
+read-only.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from neurotrack.controllers import BacksteppingParams, NeuralParams
+from neurotrack.controllers import BacksteppingParams, NeuralBoundedParams, NeuralParams
 
 FloatArray = NDArray[np.float64]
 
@@ -72,6 +73,33 @@ class BatchNeuralParams(_BatchGains):
 
     @classmethod
     def of(cls, p: NeuralParams) -> BatchNeuralParams:
+        """The same gains for every robot."""
+        return cls(*_per_robot(p))
+
+
+@dataclass(frozen=True, eq=False)
+class BatchNeuralBoundedParams(_BatchGains):
+    """Bounded-turn neural gains, each a scalar or an (N,) array (``NeuralBoundedParams``)."""
+
+    may_be_zero: ClassVar[frozenset[str]] = frozenset({"a", "tau_s"})
+    a: FloatArray
+    b: FloatArray
+    d: FloatArray
+    k2: FloatArray
+    k3: FloatArray
+    a_w: FloatArray
+    b_w: FloatArray
+    tau_s: FloatArray
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if np.any(self.b != self.d):
+            raise ValueError(
+                "BatchNeuralBoundedParams: b and d must be equal (the stability proof needs B = D)"
+            )
+
+    @classmethod
+    def of(cls, p: NeuralBoundedParams) -> BatchNeuralBoundedParams:
         """The same gains for every robot."""
         return cls(*_per_robot(p))
 

@@ -12,9 +12,12 @@ from hypothesis import strategies as st
 from neurotrack.batch import (
     RESYNC_STEPS,
     BatchBacksteppingParams,
+    BatchNeuralBoundedParams,
     BatchNeuralParams,
     BatchRoverState,
+    PoseSensor,
     batch_backstepping_step,
+    batch_neural_bounded_step,
     batch_neural_step,
     batch_step_rover,
     run_batch,
@@ -23,8 +26,11 @@ from neurotrack.closedloop import run_closed_loop
 from neurotrack.controllers import (
     BacksteppingParams,
     BacksteppingTracker,
+    NeuralBoundedParams,
+    NeuralBoundedTracker,
     NeuralParams,
     NeuralTracker,
+    Tracker,
 )
 from neurotrack.geometry import Command, DesiredState, Pose, wrap_angle
 from neurotrack.reference import CircleReference, LineReference
@@ -57,6 +63,11 @@ def _assert_same_run(result: object, i: int, traj: object) -> None:
     assert result.max_abs_v_cmd[i] == pytest.approx(m.max_abs_v_cmd, abs=TOL)
     assert result.max_abs_w_cmd[i] == pytest.approx(m.max_abs_w_cmd, abs=TOL)
     assert result.max_abs_dv_dt[i] == pytest.approx(m.max_abs_dv_dt, rel=TOL, abs=TOL)
+    assert result.max_abs_dw_dt[i] == pytest.approx(m.max_abs_dw_dt, rel=TOL, abs=TOL)
+    if m.settle_time_s is None:
+        assert math.isnan(result.settle_time_s[i])
+    else:
+        assert result.settle_time_s[i] == pytest.approx(m.settle_time_s, abs=TOL)
 
 
 @pytest.mark.parametrize("rover", list(ROVERS), ids=list(ROVERS))
@@ -68,6 +79,21 @@ def test_batch_neural_run_with_per_robot_gains_equals_the_scalar_runs(rover: str
     result = run_batch("neural", params, ref, ROVERS[rover], STARTS, 0.01, 10.0)
     for i, start in enumerate(STARTS):
         tracker = NeuralTracker(NeuralParams(k2=float(k2[i]), k3=4.0, tau_s=float(tau[i])))
+        _assert_same_run(result, i, run_closed_loop(tracker, ref, ROVERS[rover],
+                                                    Pose(*start), 0.01, 10.0))
+
+
+@pytest.mark.parametrize("rover", list(ROVERS), ids=list(ROVERS))
+def test_batch_bounded_turn_run_with_per_robot_gains_equals_the_scalar_runs(rover: str) -> None:
+    a_w = np.array([10.0, 3.0, 20.0, 6.0])
+    b_w = np.array([10.0, 1.5, 4.0, 8.0])
+    params = BatchNeuralBoundedParams(a=5.0, b=3.0, d=3.0, k2=2.0, k3=4.0, a_w=a_w, b_w=b_w,
+                                      tau_s=0.05)
+    ref = CircleReference((0.0, 0.0), 1.0, 1.0)
+    result = run_batch("neural_bounded", params, ref, ROVERS[rover], STARTS, 0.01, 10.0)
+    for i, start in enumerate(STARTS):
+        tracker = NeuralBoundedTracker(NeuralBoundedParams(
+            k2=2.0, k3=4.0, a_w=float(a_w[i]), b_w=float(b_w[i]), tau_s=0.05))
         _assert_same_run(result, i, run_closed_loop(tracker, ref, ROVERS[rover],
                                                     Pose(*start), 0.01, 10.0))
 
@@ -157,6 +183,85 @@ def test_one_batch_plant_step_equals_the_scalar_step_including_fast_turns(
     assert np.array_equal(s.x, arr[:, 0])  # the input state is not modified
 
 
+@given(
+    robots=st.lists(poses, min_size=1, max_size=8),
+    vs=st.floats(-3.0, 3.0), ws=st.floats(-2.0, 2.0), t_s=st.floats(0.0, 5.0),
+    desired=st.tuples(st.floats(-100, 100), st.floats(-100, 100), st.floats(-10, 10),
+                      st.floats(0, 5), st.floats(-5, 5)),
+    dt=st.floats(1e-3, 1.0),
+)
+@settings(max_examples=200, deadline=None)
+def test_one_batch_bounded_turn_step_equals_the_scalar_step(
+    robots: list[tuple[float, float, float]], vs: float, ws: float, t_s: float,
+    desired: tuple[float, float, float, float, float], dt: float,
+) -> None:
+    d = DesiredState(*desired)
+    s = BatchRoverState.at_rest(np.array(robots))
+    params = NeuralBoundedParams(a_w=7.0, b_w=2.0, tau_s=0.5)
+    v, w, vs_next, ws_next = batch_neural_bounded_step(
+        BatchNeuralBoundedParams.of(params), np.full(len(robots), vs), np.full(len(robots), ws),
+        t_s, s, d, dt)
+    for i, (x, y, th) in enumerate(robots):
+        tracker = NeuralBoundedTracker(params)
+        tracker._vs, tracker._ws, tracker._t_s = vs, ws, t_s  # the same state
+        cmd = tracker.step(Pose(x, y, th), d, dt)
+        assert (v[i], w[i]) == pytest.approx((cmd.v, cmd.w), abs=TOL)
+        assert vs_next[i] == pytest.approx(tracker.state.vs, abs=TOL)
+        assert ws_next[i] == pytest.approx(tracker.state.ws, abs=TOL)
+
+
+def test_a_batch_far_off_saturates_the_turn_neuron_instead_of_overflowing() -> None:
+    s = BatchRoverState.at_rest([[0.0, -1e300, 0.0], [0.0, 0.0, 0.0]])
+    p = BatchNeuralBoundedParams.of(NeuralBoundedParams(b_w=2.0, tau_s=0.0))
+    _, _, _, ws = batch_neural_bounded_step(p, np.zeros(2), np.zeros(2), 0.0, s,
+                                            DesiredState(0.0, 1e300, 0.0, 1e10, 0.0), 1.0)
+    assert ws[0] == 2.0
+    assert math.isfinite(ws[1])
+
+
+def _held_pose_run(tracker: Tracker, ref: CircleReference, start: Pose, dt: float,
+                   duration_s: float, every: int) -> float:
+    """The scalar loop with the pose the tracker sees refreshed every ``every`` steps."""
+    from neurotrack.rover import RoverState as State
+    state, seen = State(start.x, start.y, start.theta), start
+    for k in range(round(duration_s / dt) + 1):
+        if k % every == 0:
+            seen = Pose(state.x, state.y, state.theta)
+        cmd = tracker.step(seen, ref.sample(k * dt), dt)
+        if k < round(duration_s / dt):
+            state = step_rover(RoverParams(), state, cmd, dt)
+    d = ref.sample(duration_s)
+    return math.hypot(d.x - state.x, d.y - state.y)
+
+
+def test_a_slow_pose_rate_holds_the_last_pose_as_a_scalar_loop_does() -> None:
+    ref = CircleReference((0.0, 0.0), 1.0, 1.0)
+    sensor = PoseSensor(rate_hz=10.0)  # dt 0.01 s: a new pose every 10th period
+    result = run_batch("neural", BatchNeuralParams.of(NeuralParams(k2=2.0, k3=4.0)), ref,
+                       RoverParams(), STARTS, 0.01, 5.0, sensor=sensor)
+    for i, start in enumerate(STARTS):
+        final = _held_pose_run(NeuralTracker(NeuralParams(k2=2.0, k3=4.0)), ref, Pose(*start),
+                               0.01, 5.0, 10)
+        assert result.final_pos_error_m[i] == pytest.approx(final, abs=1e-9)
+
+
+def test_pose_noise_has_the_configured_spread_and_a_seed_reproduces_it() -> None:
+    s = BatchRoverState.at_rest(np.zeros((100_000, 3)))
+    sensor = PoseSensor(noise_xy_m=0.05, noise_theta_rad=0.02, seed=3)
+    seen = sensor.measure(s, np.random.default_rng(sensor.seed))
+    assert np.std(seen.x) == pytest.approx(0.05, rel=0.02)
+    assert np.std(seen.theta) == pytest.approx(0.02, rel=0.02)
+    assert np.allclose(seen.cos_theta, np.cos(seen.theta))
+    again = sensor.measure(s, np.random.default_rng(sensor.seed))
+    assert np.array_equal(seen.y, again.y)
+    ref = LineReference(Pose(0.0, 0.0, 0.0), 1.0)
+    params = BatchNeuralParams.of(NeuralParams())
+    noisy = run_batch("neural", params, ref, RoverParams(), STARTS, 0.01, 2.0,
+                      sensor=PoseSensor(noise_xy_m=0.05, seed=1))
+    clean = run_batch("neural", params, ref, RoverParams(), STARTS, 0.01, 2.0)
+    assert not np.allclose(noisy.final.x, clean.final.x)
+
+
 def test_zero_decay_holds_the_neuron_state_at_zero_error_as_the_scalar_does() -> None:
     s = BatchRoverState.at_rest([[0.0, 0.0, 0.0]])
     _, _, vs = batch_neural_step(BatchNeuralParams.of(NeuralParams(a=0.0)), np.array([1.5]),
@@ -185,6 +290,12 @@ def test_a_gain_array_of_the_wrong_length_is_rejected() -> None:
     with pytest.raises(ValueError, match="gain k2 has 2 values for 4 robots"):
         run_batch("neural", params, LineReference(Pose(0, 0, 0), 1.0), RoverParams(), STARTS,
                   0.01, 1.0)
+
+
+def test_an_unknown_batch_kind_lists_the_valid_ones() -> None:
+    with pytest.raises(ValueError, match="valid kinds: neural, neural_bounded, backstepping"):
+        run_batch("pid", BatchNeuralParams.of(NeuralParams()),  # type: ignore[arg-type]
+                  LineReference(Pose(0, 0, 0), 1.0), RoverParams(), STARTS, 0.01, 1.0)
 
 
 def test_the_kind_must_match_the_params() -> None:
