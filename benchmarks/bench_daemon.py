@@ -223,8 +223,8 @@ sleep_s = float(sys.argv[2])
 for i in range(3000 if sleep_s == 0.0 else 700):
     if sleep_s:
         time.sleep(sleep_s)
-    control.on_event(VehicleStatus(True, True, "GUIDED", t))
-    control.on_event(PoseSample(Pose(x, 0.0, 0.0), t))
+    control.on_vehicle(VehicleStatus(True, True, "GUIDED", t))
+    control.on_pose(PoseSample(Pose(x, 0.0, 0.0), t))
     began = time.perf_counter()
     record = control.tick(sched.on_wake(t))
     times.append(time.perf_counter() - began)

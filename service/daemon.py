@@ -8,8 +8,8 @@
                  │                                     both MAVLink links
                  ├─ READY=1 (systemd)
                  └─ TaskGroup
-                      ├─ receive pump:  transport events -> ControlLoop (safety)
-                      ├─ control loop:  fixed rate; tick -> final guard -> transport.send
+                      ├─ receive pump:  transport events -> ControlLoop.on_pose / on_vehicle
+                      ├─ control loop:  fixed rate; ControlLoop.tick -> transport.send
                       │                 -> run log, telemetry, WATCHDOG=1, STATUS=
                       ├─ mission poll:  MissionServer.poll at 10 Hz
                       └─ engage:        only with link.auto_engage (start-up, reboot, upload)
@@ -17,7 +17,10 @@
 
 All state lives on one event loop; the control tick itself is synchronous
 (:class:`~neurotrack.service.control.tick.ControlLoop`), so a mission arriving between
-ticks can never be seen half-applied.
+ticks can never be seen half-applied. The daemon holds the loop only through its
+:class:`~neurotrack.service.control.tick.ControlSurface` and reports what each tick
+returns (:class:`~neurotrack.service.control.tick.TickRecord`); the steps of a tick
+are in docs/ARCHITECTURE.md, "One tick".
 """
 
 from __future__ import annotations
@@ -35,9 +38,11 @@ from neurotrack.rover import RoverLimits
 from neurotrack.waypoints import PathLimits, WaypointPath
 
 from .config import Config
-from .control.safety import SafetyMonitor, SafetyParams, State
+from .control.limits import CommandLimiter
+from .control.reference import MissionReference, PathRequest
+from .control.safety import PoseGate, SafetyMonitor, SafetyParams, State
 from .control.scheduler import LoopStats, TickTiming, run_fixed_rate
-from .control.tick import ControlLoop, PathRequest, TickRecord
+from .control.tick import ControlLoop, ControlSurface, TickRecord
 from .errors import InitializationError
 from .mavlink.link import MavlinkLink, MavMessage
 from .mavlink.telemetry import StatusSnapshot, Telemetry
@@ -92,7 +97,7 @@ class RateLimitedLog:
 
 
 def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
-    """The control tick's logic from the config (tracker, limits, safety).
+    """The control tick's steps from the config, composed into one loop.
 
     ``defer_builds``: waypoint paths are built off the tick (the daemon does).
     """
@@ -108,14 +113,15 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
     params = SafetyParams(
         pose_timeout_s=safety.pose_timeout_s, max_pose_jump_m=safety.max_pose_jump_m,
         max_speed_mps=lim.max_speed_mps, reanchor_after_s=safety.reanchor_after_s,
-        vehicle_timeout_s=safety.vehicle_timeout_s, abort_distance_m=safety.abort_distance_m,
-        decel_mps2=lim.max_accel_mps2, yaw_decel_rad_s2=lim.max_yaw_accel_rad_s2)
+        vehicle_timeout_s=safety.vehicle_timeout_s, abort_distance_m=safety.abort_distance_m)
     # Hold (do not chase) once a pose is older than ~3 ticks or ~2.5 pose periods,
     # whichever is longer, and always well before it is stale.
     hold_after_s = min(max(3.0 / config.loop.rate_hz, 2.5 / config.link.stream_rate_hz),
                        0.5 * safety.pose_timeout_s)
-    return ControlLoop(tracker, SafetyMonitor(params), path_limits, rover_limits,
-                       path.max_lead_m, hold_after_s, defer_builds=defer_builds)
+    return ControlLoop(
+        poses=PoseGate(params), safety=SafetyMonitor(params),
+        reference=MissionReference(path_limits, path.max_lead_m, defer_builds=defer_builds),
+        tracker=tracker, limiter=CommandLimiter(rover_limits), hold_after_s=hold_after_s)
 
 
 class Daemon:
@@ -132,7 +138,7 @@ class Daemon:
                  notifier: Notifier | None = None) -> None:
         self.config = config
         self.clock = clock
-        self.control = build_control(config, defer_builds=True)
+        self.control: ControlSurface = build_control(config, defer_builds=True)
         self.stats = LoopStats()
         self.notifier = notifier or Notifier()
         self.transport = transport or make_transport(config, clock)
@@ -262,8 +268,7 @@ class Daemon:
                 task.cancel()
 
     def _pose_stamp(self) -> float | None:
-        pose = self.control.safety.pose
-        return None if pose is None else pose.stamp_s
+        return self.control.pose_stamp_s
 
     async def _stream_stop(self) -> None:
         """Zero setpoints on the way out, so the rover halts now, not on its own timeout."""
@@ -286,11 +291,9 @@ class Daemon:
 
     def _on_event(self, event: object) -> None:
         if isinstance(event, PoseSample):
-            before = self.control.safety.rejected_poses
-            self.control.on_event(event)
-            if self.control.safety.rejected_poses != before:
-                self._limited.log(logging.WARNING, "pose_rejected", "reason=%r",
-                                  self.control.safety.last_rejection)
+            rejection = self.control.on_pose(event)
+            if rejection is not None:
+                self._limited.log(logging.WARNING, "pose_rejected", "reason=%r", rejection)
         elif isinstance(event, VehicleStatus):
             self._on_vehicle(event)
         elif isinstance(event, GlobalOrigin):
@@ -310,7 +313,7 @@ class Daemon:
             self._engage_wanted.set()  # auto_engage may engage again after a reboot
         self._reboots_seen = reboots
         self._last_vehicle_s = status.stamp_s
-        self.control.on_event(status)
+        self.control.on_vehicle(status)
 
     def _on_mavlink(self, msg: MavMessage, link: MavlinkLink) -> None:
         if self.missions is not None:
@@ -320,7 +323,7 @@ class Daemon:
         waypoints = () if mission.is_empty else mission.waypoints_enu
         self.control.set_mission(waypoints, mission.start_index)
         _log.info("event=mission_loaded waypoints=%d start=%d state=%s", len(waypoints),
-                  mission.start_index, self.control.safety.state.name.lower())
+                  mission.start_index, self.control.state.name.lower())
         if waypoints:
             self._engage_wanted.set()
 
@@ -335,10 +338,10 @@ class Daemon:
         while not stop.is_set():
             await self._engage_wanted.wait()
             self._engage_wanted.clear()
-            safety = self.control.safety
-            if not safety.has_mission or safety.disengaged_reason(self.clock.now()) is None:
+            reason = self.control.engage_reason(self.clock.now())
+            if reason is None:  # no mission, or engaged already
                 continue
-            _log.info("event=engaging reason=%r", safety.disengaged_reason(self.clock.now()))
+            _log.info("event=engaging reason=%r", reason)
             try:
                 async with asyncio.timeout(ENGAGE_TIMEOUT_S):
                     await self.transport.engage()
@@ -384,10 +387,9 @@ class Daemon:
         self._report(record, timing, compute_s)
 
     def _report(self, record: TickRecord, timing: TickTiming, compute_s: float) -> None:
-        for tr in self.control.transitions:
+        for tr in record.transitions:
             _log.info("event=state old=%s new=%s reason=%r", tr.old.name.lower(),
                       tr.new.name.lower(), tr.reason)
-        self.control.transitions.clear()
         if timing.missed:
             self._limited.log(logging.WARNING, "overrun", "missed=%d total=%d", timing.missed,
                               self.stats.missed)
@@ -412,7 +414,6 @@ class Daemon:
 
     def snapshot(self, record: TickRecord) -> StatusSnapshot:
         """The telemetry snapshot of a tick."""
-        safety = self.control.safety
         err = record.error
         return StatusSnapshot(
             state=record.state, cross_track_m=record.cross_track_m,
@@ -420,21 +421,20 @@ class Daemon:
             rate_hz=self.stats.rate_hz(record.t), missed_ticks=self.stats.missed,
             rejected_poses=self.rejected_poses, waypoint_index=record.waypoint_index,
             pose_age_s=record.pose_age_s, progress=record.progress,
-            engaged=safety.disengaged_reason(record.t) is None, reason=safety.reason)
+            engaged=record.engaged, reason=record.reason)
 
     @property
     def rejected_poses(self) -> int:
         """Poses rejected by the transport (non-finite, bad source/CRC) or by safety."""
-        return self.control.safety.rejected_poses + self.transport.counters.poses_rejected
+        return self.control.rejected_poses + self.transport.counters.poses_rejected
 
     @property
     def state(self) -> State:
         """The safety state."""
-        return self.control.safety.state
+        return self.control.state
 
     def _status_text(self) -> str:
-        safety = self.control.safety
         now = self.clock.now()
-        reason = f" reason={safety.reason}" if safety.reason else ""
-        return (f"state={safety.state.name.lower()} rate_hz={self.stats.rate_hz(now):.0f} "
+        reason = f" reason={self.control.reason}" if self.control.reason else ""
+        return (f"state={self.control.state.name.lower()} rate_hz={self.stats.rate_hz(now):.0f} "
                 f"missed={self.stats.missed} rejected={self.rejected_poses}{reason}")

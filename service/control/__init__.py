@@ -1,6 +1,8 @@
-"""The control loop: the fixed-rate pump, one control tick, and the safety state machine.
+"""The control loop: the fixed-rate pump and one control tick, step by step.
 
 ``scheduler``  absolute deadlines, skipped late ticks, loop statistics
 ``tick``       one pass: pose in -> safety -> reference -> tracker -> limits -> command
-``safety``     when the daemon may move the rover, and how it stops
+``safety``     which poses to believe (PoseGate), when the rover may move (SafetyMonitor)
+``reference``  the mission, its path (built off the tick), the governor along it
+``limits``     the final guard: clamp, slew, the stopping ramp, the last command sent
 """

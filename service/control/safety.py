@@ -1,7 +1,12 @@
-"""The safety state machine: when the daemon may move the rover, and how it stops.
+"""The safety layer: which poses to believe, and when the daemon may move the rover.
 
-A plain class fed events (poses, vehicle status, mission changes) and time; no
-asyncio, no I/O. The control loop asks it once per tick what to do::
+Two plain classes (no asyncio, no I/O), each the owner of its own state:
+
+* :class:`PoseGate`, the first step of a tick: it validates each pose sample as it
+  arrives and keeps the last accepted one, which every later step reads;
+* :class:`SafetyMonitor`, the safety decision: a state machine fed vehicle status,
+  mission changes and, once per tick, the pose's stamp and the command's rest
+  state; it decides what the tick may do::
 
                  engaged, mission, fresh pose
      +--------+ ---------------------------------> +----------+  new mission while
@@ -42,6 +47,10 @@ Why the limits are what they are:
 
 Leaving GUIDED (or disarming) drops to IDLE at once, with zero commands; the
 daemon never re-engages on its own unless ``link.auto_engage`` says so.
+
+How a stop ramps (at the rover's acceleration limits) is the command limiter's
+(``limits.py``): the monitor only says STOPPING, and leaves it for HOLDING once the
+limiter reports the command at rest.
 """
 
 from __future__ import annotations
@@ -50,11 +59,7 @@ import enum
 import math
 from dataclasses import dataclass
 
-from neurotrack.geometry import STOP, Command, Pose
-
 from ..transports.base import PoseSample, VehicleStatus
-
-_ZERO_EPS = 1e-6
 
 
 class State(enum.IntEnum):
@@ -71,6 +76,7 @@ class StopReason(enum.Enum):
 
     STALE_POSE = "pose stale or rejected"
     MISSION_DONE = "mission complete"
+    NOT_DRIVABLE = "mission not drivable"
     CROSS_TRACK = "cross-track error beyond abort distance"
     MISSION_CLEARED = "mission cleared"
     CONTROLLER_FAULT = "controller fault"
@@ -81,10 +87,16 @@ class StopReason(enum.Enum):
         """True if the stop ends by itself when the cause goes away."""
         return self is StopReason.STALE_POSE
 
+    @property
+    def finishes_mission(self) -> bool:
+        """True if the mission is over after this stop (only a new one moves the rover)."""
+        return self in (StopReason.MISSION_DONE, StopReason.NOT_DRIVABLE,
+                        StopReason.CROSS_TRACK)
+
 
 @dataclass(frozen=True, slots=True)
 class SafetyParams:
-    """Limits of the state machine (see the module docstring for why).
+    """Limits of the pose gate and the state machine (see the module docstring for why).
 
     Attributes:
         pose_timeout_s: a pose older than this is stale [s].
@@ -93,8 +105,6 @@ class SafetyParams:
         reanchor_after_s: accept a new anchor after this long without a good pose [s].
         vehicle_timeout_s: vehicle status older than this means disengaged [s].
         abort_distance_m: cross-track error that aborts the mission [m].
-        decel_mps2: deceleration while stopping [m/s^2].
-        yaw_decel_rad_s2: yaw-rate deceleration while stopping [rad/s^2].
     """
 
     pose_timeout_s: float = 0.3
@@ -103,8 +113,6 @@ class SafetyParams:
     reanchor_after_s: float = 3.0
     vehicle_timeout_s: float = 3.0
     abort_distance_m: float = 3.0
-    decel_mps2: float = 1.0
-    yaw_decel_rad_s2: float = 3.0
 
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
@@ -132,50 +140,50 @@ class Transition:
     resume: bool = False
 
 
-def _toward_zero(value: float, step: float) -> float:
-    return 0.0 if abs(value) <= step else value - math.copysign(step, value)
+class PoseGate:
+    """Pose in: validates pose samples and keeps the last accepted one.
 
+    A sample is refused if it is non-finite, older than the last accepted one, or
+    further from it than ``max_pose_jump_m`` plus ``max_speed_mps`` times the gap
+    (unless the gap exceeds ``reanchor_after_s``: then it is a new anchor).
 
-class SafetyMonitor:
-    """The state machine of the module docstring.
-
-    Feed it :meth:`on_pose`, :meth:`on_vehicle`, :meth:`on_mission`; each tick call
-    :meth:`update` (state changes that depend on time), then, while TRACKING,
-    :meth:`mission_done` / :meth:`check_cross_track`; finally :meth:`command`
-    turns the tracker's command (or none) into the one to send.
+    Args:
+        params: the limits (only the pose ones are used).
     """
 
     def __init__(self, params: SafetyParams) -> None:
         self.params = params
-        self.state = State.IDLE
-        self.reason: str | None = "no mission"
-        self.stop_reason: StopReason | None = None
-        self.rejected_poses = 0
-        self.last_rejection: str | None = None
-        self.pose: PoseSample | None = None
-        self.vehicle: VehicleStatus | None = None
-        self.has_mission = False
-        self.mission_finished = False
-        self._last_command = STOP
-        self._transitions: list[Transition] = []
+        self._latest: PoseSample | None = None
+        self._rejection: str | None = None
+        self.rejected = 0
 
-    # ----------------------------------------------------------------- events
+    @property
+    def latest(self) -> PoseSample | None:
+        """The last accepted sample (None before the first)."""
+        return self._latest
 
-    def on_pose(self, sample: PoseSample) -> bool:
-        """Validate a pose sample; returns True if accepted (else counted as rejected)."""
-        reason = self._implausible(sample)
+    @property
+    def rejection(self) -> str | None:
+        """Why the newest sample was refused, while no sample was accepted since (else None)."""
+        return self._rejection
+
+    def accept(self, sample: PoseSample) -> str | None:
+        """Validate ``sample``; returns None if accepted, else why not (and counts it)."""
+        reason = self.implausible(sample)
         if reason is not None:
-            self.rejected_poses += 1
-            self.last_rejection = reason
-            return False
-        self.pose = sample
-        return True
+            self.rejected += 1
+            self._rejection = reason
+            return reason
+        self._latest = sample
+        self._rejection = None
+        return None
 
-    def _implausible(self, sample: PoseSample) -> str | None:
+    def implausible(self, sample: PoseSample) -> str | None:
+        """The validator alone: why ``sample`` would be refused now (None if it would not)."""
         pose = sample.pose
         if not (pose.is_finite() and math.isfinite(sample.stamp_s)):
             return f"non-finite pose {pose}"
-        last = self.pose
+        last = self._latest
         if last is None:
             return None
         gap_s = sample.stamp_s - last.stamp_s
@@ -189,6 +197,33 @@ class SafetyMonitor:
             return f"pose jumped {jump_m:.2f} m in {gap_s:.3f} s (allowed {allowed_m:.2f} m)"
         return None
 
+    def age_s(self, now: float) -> float | None:
+        """Age of the last accepted sample at ``now`` [s], None if there is none."""
+        return None if self._latest is None else now - self._latest.stamp_s
+
+
+class SafetyMonitor:
+    """The state machine of the module docstring: the safety decision of a tick.
+
+    Feed it :meth:`on_vehicle` and :meth:`on_mission` as they happen; each tick call
+    :meth:`update` with the pose's stamp (state changes that depend on time), then,
+    while TRACKING, :meth:`check_cross_track` / :meth:`mission_done` / :meth:`stop`
+    with what the reference and the tracker found. It keeps no pose and no command.
+    """
+
+    def __init__(self, params: SafetyParams) -> None:
+        self.params = params
+        self.state = State.IDLE
+        self.reason: str | None = "no mission"
+        self.stop_reason: StopReason | None = None
+        self.vehicle: VehicleStatus | None = None
+        self.has_mission = False
+        self.mission_finished = False
+        self._off: str | None = "no vehicle status yet"  # disengaged_reason at the last update
+        self._transitions: list[Transition] = []
+
+    # ----------------------------------------------------------------- events
+
     def on_vehicle(self, status: VehicleStatus) -> None:
         """Record the vehicle's mode and armed state."""
         self.vehicle = status
@@ -200,14 +235,9 @@ class SafetyMonitor:
 
     # ----------------------------------------------------------------- queries
 
-    def pose_age_s(self, now: float) -> float | None:
-        """Age of the last accepted pose [s], or None if there is none."""
-        return None if self.pose is None else now - self.pose.stamp_s
-
-    def pose_fresh(self, now: float) -> bool:
-        """True if the last accepted pose is younger than pose_timeout_s."""
-        age = self.pose_age_s(now)
-        return age is not None and age <= self.params.pose_timeout_s
+    def pose_fresh(self, now: float, pose_stamp_s: float | None) -> bool:
+        """True if a pose stamped ``pose_stamp_s`` is younger than pose_timeout_s at ``now``."""
+        return pose_stamp_s is not None and now - pose_stamp_s <= self.params.pose_timeout_s
 
     def disengaged_reason(self, now: float) -> str | None:
         """Why setpoints would not move the rover now (None if engaged)."""
@@ -222,6 +252,11 @@ class SafetyMonitor:
             return "vehicle disarmed"
         return None
 
+    @property
+    def engaged(self) -> bool:
+        """The vehicle was engaged (GUIDED, armed, heard from) at the last :meth:`update`."""
+        return self._off is None
+
     def drain_transitions(self) -> list[Transition]:
         """The state changes since the last call (oldest first)."""
         out, self._transitions = self._transitions, []
@@ -229,57 +264,72 @@ class SafetyMonitor:
 
     # ----------------------------------------------------------------- transitions
 
-    def _go(self, new: State, reason: str, now: float, resume: bool = False) -> None:
+    def _go(self, new: State, reason: str, now: float, resume: bool = False,
+            detail: str | None = None) -> None:
+        """Enter ``new``; the transition says ``reason``, :attr:`reason` the ``detail``."""
         if new is self.state and reason == self.reason:
             return
         self._transitions.append(Transition(self.state, new, reason, now, resume))
         self.state = new
-        self.reason = reason if new is not State.TRACKING else None
+        self.reason = (detail or reason) if new is not State.TRACKING else None
 
-    def stop(self, reason: StopReason, now: float) -> None:
-        """Begin a controlled stop (from TRACKING); other states ignore it."""
+    def stop(self, reason: StopReason, now: float, detail: str | None = None) -> None:
+        """Begin a controlled stop (from TRACKING); other states ignore it.
+
+        Args:
+            reason: why.
+            now: clock time [s].
+            detail: the reason in full, reported while stopped (default: the reason's text).
+        """
         if self.state is State.TRACKING:
             self.stop_reason = reason
-            if reason in (StopReason.MISSION_DONE, StopReason.CROSS_TRACK):
+            if reason.finishes_mission:
                 self.mission_finished = True
-            self._go(State.STOPPING, reason.value, now)
+            self._go(State.STOPPING, reason.value, now, detail=detail)
 
     def mission_done(self, now: float) -> None:
-        """The reference reached the last waypoint: stop there."""
+        """The rover reached the last waypoint: stop there."""
         self.stop(StopReason.MISSION_DONE, now)
 
     def check_cross_track(self, cross_track_m: float, now: float) -> None:
         """Abort when the rover is further from the path than abort_distance_m."""
         if cross_track_m > self.params.abort_distance_m or not math.isfinite(cross_track_m):
-            self.stop(StopReason.CROSS_TRACK, now)
-            self.reason = (f"{StopReason.CROSS_TRACK.value}: {cross_track_m:.2f} m > "
-                           f"{self.params.abort_distance_m:g} m")
+            self.stop(StopReason.CROSS_TRACK, now,
+                      f"{StopReason.CROSS_TRACK.value}: {cross_track_m:.2f} m > "
+                      f"{self.params.abort_distance_m:g} m")
 
-    def update(self, now: float) -> State:
-        """Apply the time- and event-driven arrows; returns the state for this tick."""
-        off = self.disengaged_reason(now)
+    def update(self, now: float, pose_stamp_s: float | None, rejection: str | None = None,
+               at_rest: bool = True) -> State:
+        """Apply the time- and event-driven arrows; returns the state for this tick.
+
+        Args:
+            now: clock time [s].
+            pose_stamp_s: stamp of the last accepted pose [s] (None: no pose yet).
+            rejection: why the newest pose was refused since then, if one was.
+            at_rest: the last command sent was zero (ends STOPPING).
+        """
+        self._off = off = self.disengaged_reason(now)
         if off is not None:
             self._go(State.IDLE, off, now)
-            self._last_command = STOP
             return self.state
         if self.state is State.TRACKING:
-            self._update_tracking(now)
-        if self.state is State.STOPPING and self._last_command == STOP:
+            self._update_tracking(now, pose_stamp_s, rejection)
+        if self.state is State.STOPPING and at_rest:
             self._go(State.HOLDING, self.reason or "stopped", now)
             return self.state  # at least one tick of HOLDING before anything else
         if self.state in (State.IDLE, State.HOLDING):
-            self._update_at_rest(now)
+            self._update_at_rest(now, pose_stamp_s)
         return self.state
 
-    def _update_tracking(self, now: float) -> None:
+    def _update_tracking(self, now: float, pose_stamp_s: float | None,
+                         rejection: str | None) -> None:
         if not self.has_mission:
             self.stop(StopReason.MISSION_CLEARED, now)
-        elif not self.pose_fresh(now):
-            self.stop(StopReason.STALE_POSE, now)
-            if self.last_rejection is not None:
-                self.reason = f"{StopReason.STALE_POSE.value}: {self.last_rejection}"
+        elif not self.pose_fresh(now, pose_stamp_s):
+            detail = None if rejection is None else f"{StopReason.STALE_POSE.value}: {rejection}"
+            self.stop(StopReason.STALE_POSE, now, detail)
 
-    def _update_at_rest(self, now: float) -> None:
+    def _update_at_rest(self, now: float, pose_stamp_s: float | None) -> None:
         if not self.has_mission:
             self._go(State.IDLE, "no mission", now)
             return
@@ -287,53 +337,11 @@ class SafetyMonitor:
             if self.state is State.IDLE:
                 self._go(State.HOLDING, self.reason or "mission finished", now)
             return
-        if not self.pose_fresh(now):
-            reason = "no pose" if self.pose is None else "pose stale or rejected"
+        if not self.pose_fresh(now, pose_stamp_s):
             if self.state is State.IDLE:
-                self.reason = reason
+                self.reason = "no pose" if pose_stamp_s is None else "pose stale or rejected"
             return
         resume = self.state is State.HOLDING and self.stop_reason is StopReason.STALE_POSE
         self.stop_reason = None
-        self.last_rejection = None
         self._go(State.TRACKING, "pose fresh again" if resume else "engaged with a mission",
                  now, resume=resume)
-
-    # ----------------------------------------------------------------- output
-
-    def command(self, tracker_command: Command | None, dt_s: float) -> Command:
-        """The command for this tick, given the state (call after :meth:`update`).
-
-        Args:
-            tracker_command: the tracker's output while TRACKING (None otherwise).
-            dt_s: the tick's control period [s], for the stopping ramp.
-
-        Returns:
-            TRACKING: the tracker's command; STOPPING: the last command ramped toward
-            zero at the deceleration limits; IDLE, HOLDING: zero.
-        """
-        if self.state is State.TRACKING and tracker_command is not None:
-            cmd = tracker_command
-        elif self.state is State.STOPPING:
-            last = self._last_command
-            cmd = Command(_toward_zero(last.v, self.params.decel_mps2 * dt_s),
-                          _toward_zero(last.w, self.params.yaw_decel_rad_s2 * dt_s))
-            if abs(cmd.v) < _ZERO_EPS and abs(cmd.w) < _ZERO_EPS:
-                cmd = STOP
-        else:
-            cmd = STOP
-        self._last_command = cmd
-        return cmd
-
-    def record_sent(self, cmd: Command) -> None:
-        """Tell the ramp what was actually sent after the final clamp."""
-        self._last_command = cmd
-
-    @property
-    def last_command(self) -> Command:
-        """The last command handed out [m/s, rad/s]."""
-        return self._last_command
-
-    @property
-    def last_pose(self) -> Pose | None:
-        """The last accepted pose."""
-        return None if self.pose is None else self.pose.pose

@@ -28,6 +28,7 @@ from typing import Any
 import pytest
 from neurotrack.service.config import Config, load_config
 from neurotrack.service.control.safety import State
+from neurotrack.service.control.tick import ControlLoop
 from neurotrack.service.daemon import Daemon, build_control
 from neurotrack.service.errors import InitializationError
 from neurotrack.service.mission.model import Mission, build_mission
@@ -196,7 +197,7 @@ def test_stored_mission_is_driven_to_the_end_and_the_rover_holds_there(harness: 
     async def test(h: Harness) -> None:
         await h.wait_for(lambda: h.daemon.state is State.TRACKING, 10.0)
         await h.wait_for(lambda: h.daemon.state is State.HOLDING, 40.0)
-        assert h.daemon.control.safety.reason == "mission complete"
+        assert h.daemon.control.reason == "mission complete"
         assert math.hypot(h.rover.x - 0.0, h.rover.y - 3.0) < 0.3
         for wx, wy in [(3.0, 0.0), (3.0, 3.0), (0.0, 3.0)]:
             closest = min(math.hypot(x - wx, y - wy) for _, x, y, _ in h.rover.trace)
@@ -243,7 +244,7 @@ def test_leaving_guided_stops_commanding_motion_at_once_and_goes_idle(harness: R
         later = [c for t, c in h.rover.vehicle.commands if t > left_at]
         assert later
         assert all(c.v == 0.0 and c.w == 0.0 for c in later)
-        assert h.daemon.control.safety.reason == "vehicle in MANUAL, not GUIDED"
+        assert h.daemon.control.reason == "vehicle in MANUAL, not GUIDED"
         assert h.rover.vehicle.channel.engage_requests == 0, "never re-engages without auto_engage"
 
     harness(test)
@@ -256,7 +257,7 @@ def test_pose_jump_is_rejected_counted_and_stops_the_rover(harness: Run) -> None
         h.rover.pose_offset = (5.0, 0.0)
         await h.wait_for(lambda: h.daemon.state is State.HOLDING, 10.0)
         assert h.daemon.rejected_poses > 0
-        assert "jumped" in (h.daemon.control.safety.reason or "")
+        assert "jumped" in (h.daemon.control.reason or "")
 
     harness(test)
 
@@ -321,9 +322,10 @@ def test_the_configured_controller_drives_the_mission(tmp_path: Path, kind: str)
 
     async def main() -> None:
         async with running(config, name) as h:
+            assert isinstance(h.daemon.control, ControlLoop)
             assert h.daemon.control.tracker.name == kind
             await h.wait_for(lambda: h.daemon.state is State.HOLDING, 30.0)
-            assert h.daemon.control.safety.reason == "mission complete"
+            assert h.daemon.control.reason == "mission complete"
             assert math.hypot(h.rover.x - 3.0, h.rover.y - 2.0) < 0.3
             _limits_hold(h.daemon, h.rover)
 
@@ -340,7 +342,7 @@ def test_a_long_mission_starts_without_a_stale_pose_stop(
     config = _config(tmp_path, name)
     _store_mission(config, points)
     began = time.thread_time()
-    WaypointPath.build([(0.0, 0.0), *points], build_control(config).path_limits)
+    WaypointPath.build([(0.0, 0.0), *points], build_control(config).reference.path_limits)
     build_clock_s = (time.thread_time() - began) * CPU_SCALE
     assert build_clock_s > config.safety.pose_timeout_s, "the test needs a slower build"
     caplog.set_level(logging.INFO, logger="neurotrack.daemon")
@@ -353,7 +355,8 @@ def test_a_long_mission_starts_without_a_stale_pose_stop(
             states = [r.getMessage() for r in caplog.records if "event=state" in r.getMessage()]
             assert states, "no state changes were logged"
             assert not [s for s in states if "new=stopping" in s], states
-            assert h.daemon.control.path_builds == 1
+            assert isinstance(h.daemon.control, ControlLoop)
+            assert h.daemon.control.reference.path_builds == 1
             # Setpoints kept streaming while the path was built.
             stamps = [t for t, _ in h.rover.vehicle.commands]
             assert max(b - a for a, b in itertools.pairwise(stamps)) < 0.5 * build_clock_s

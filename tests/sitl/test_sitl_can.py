@@ -385,10 +385,10 @@ class CanSitl:
 
     async def wait_mission_complete(self, timeout_s: float) -> None:
         """Until the daemon holds because the mission is done (a stale-pose hold resumes)."""
-        safety = self.daemon.control.safety
+        control = self.daemon.control
         await wait_for(
             lambda: (
-                (self.daemon.state is State.HOLDING and safety.reason == "mission complete")
+                (self.daemon.state is State.HOLDING and control.reason == "mission complete")
                 or self.task.done()
             ),
             timeout_s,

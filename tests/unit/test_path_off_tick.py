@@ -1,4 +1,4 @@
-"""Paths built off the control tick (ControlLoop(defer_builds=True), as the daemon runs it).
+"""Paths built off the control tick (MissionReference(defer_builds=True), as the daemon runs it).
 
 A waypoint path costs time that grows with the mission; built inside a tick it
 once delayed the next tick past the pose timeout (a spurious stop at the start of
@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import pytest
 from neurotrack.service.config import load_config
+from neurotrack.service.control.reference import START_OFFSET_M
 from neurotrack.service.control.scheduler import RateScheduler
-from neurotrack.service.control.tick import START_OFFSET_M, ControlLoop, TickRecord
+from neurotrack.service.control.tick import ControlLoop, TickRecord
 from neurotrack.service.daemon import build_control
 from neurotrack.service.transports.base import PoseSample, VehicleStatus
 
@@ -38,12 +39,19 @@ class Rig:
 
     def feed(self) -> None:
         now = self.clock.now()
-        self.control.on_event(VehicleStatus(True, True, "GUIDED", now))
-        self.control.on_event(PoseSample(self.pose, now))
+        self.control.on_vehicle(VehicleStatus(True, True, "GUIDED", now))
+        self.control.on_pose(PoseSample(self.pose, now))
 
     def tick(self) -> TickRecord:
         self.feed()
         record = self.control.tick(self.sched.on_wake(self.clock.now()))
+        self.clock.advance(DT)
+        return record
+
+    def tick_without_pose(self) -> TickRecord:
+        now = self.clock.now()
+        self.control.on_vehicle(VehicleStatus(True, True, "GUIDED", now))
+        record = self.control.tick(self.sched.on_wake(now))
         self.clock.advance(DT)
         return record
 
@@ -64,7 +72,7 @@ def _first_tracking_tickpython_lines_executed(n_waypoints: int, defer: bool) -> 
     rig.control.set_mission(_zigzag(n_waypoints), 0)
     rig.feed()
     lines = python_lines_executed(rig.tick)
-    assert rig.control.safety.state.name == "TRACKING"
+    assert rig.control.state.name == "TRACKING"
     return lines
 
 
@@ -82,17 +90,17 @@ def test_a_start_from_rest_sends_zero_until_its_path_is_installed_then_tracks() 
     rig.control.set_mission(_zigzag(5), 0)
     waiting = [rig.tick() for _ in range(5)]  # no one builds the request yet
     assert all(r.state == "tracking" and r.command == STOP for r in waiting)
-    assert rig.control.awaiting_path
-    assert rig.control.governor is None
+    assert rig.control.reference.awaiting_path
+    assert rig.control.reference.governor is None
     assert rig.build_pending()
-    gov = rig.control.governor
+    gov = rig.control.reference.governor
     assert gov is not None
-    assert not rig.control.awaiting_path
+    assert not rig.control.reference.awaiting_path
     start = gov.path.sample(0.0)
     assert (start.x, start.y) == (rig.pose.x, rig.pose.y)  # the path starts at the rover
     moving = [rig.tick() for _ in range(25)]
     assert moving[-1].command.v > 0.0
-    assert rig.control.path_builds == 1
+    assert rig.control.reference.path_builds == 1
 
 
 def test_a_path_for_a_rover_that_has_moved_is_built_again_from_its_newest_pose() -> None:
@@ -102,14 +110,14 @@ def test_a_path_for_a_rover_that_has_moved_is_built_again_from_its_newest_pose()
     rig.pose = Pose(0.0, 2.0 * START_OFFSET_M, 0.0)  # pushed while the path was being built
     rig.feed()
     assert not rig.build_pending()
-    assert rig.control.awaiting_path
-    assert rig.control.governor is None
+    assert rig.control.reference.awaiting_path
+    assert rig.control.reference.governor is None
     assert rig.build_pending()
-    gov = rig.control.governor
+    gov = rig.control.reference.governor
     assert gov is not None
     start = gov.path.sample(0.0)
     assert (start.x, start.y) == (0.0, 2.0 * START_OFFSET_M)
-    assert rig.control.path_builds == 2
+    assert rig.control.reference.path_builds == 2
 
 
 def test_a_path_for_a_mission_replaced_meanwhile_is_dropped() -> None:
@@ -120,11 +128,11 @@ def test_a_path_for_a_mission_replaced_meanwhile_is_dropped() -> None:
     assert stale is not None
     rig.control.set_mission([(0.0, 6.0), (4.0, 6.0)], 0)  # while idle-to-tracking: from rest
     assert not rig.control.install_path(stale, stale.build(), rig.clock.now())
-    assert rig.control.governor is None
+    assert rig.control.reference.governor is None
     for _ in range(3):
         rig.tick()
     assert rig.build_pending()
-    gov = rig.control.governor
+    gov = rig.control.reference.governor
     assert gov is not None
     assert gov.path.end_pose.y == pytest.approx(6.0)
 
@@ -137,17 +145,17 @@ def test_a_takeover_keeps_driving_the_old_path_until_the_new_one_is_ready() -> N
     for _ in range(150):  # 3 s: moving along the first path
         record = rig.tick()
         rig.pose = Pose(rig.pose.x + record.command.v * DT, rig.pose.y, 0.0)
-    old = rig.control.governor
+    old = rig.control.reference.governor
     assert old is not None
     assert record.command.v > 0.3
     rig.control.set_mission([(rig.pose.x + 5.0, 3.0), (rig.pose.x + 10.0, 3.0)], 0)
     during = rig.tick()
-    assert rig.control.awaiting_path
-    assert rig.control.governor is old
+    assert rig.control.reference.awaiting_path
+    assert rig.control.reference.governor is old
     assert during.state == "tracking"
     assert during.command.v > 0.3
     assert rig.build_pending()
-    new = rig.control.governor
+    new = rig.control.reference.governor
     assert new is not None
     assert new is not old
     # It leaves at the speed commanded when the takeover was requested.
@@ -159,10 +167,10 @@ def test_an_undrivable_mission_built_off_the_tick_stops_and_says_why() -> None:
     rig.control.set_mission([(5.0, 0.0), (0.0, 0.01)], 0)  # an out-and-back reversal
     rig.tick()
     assert not rig.build_pending()
-    assert rig.control.path_errors == 1
+    assert rig.control.reference.path_errors == 1
     record = rig.tick()
     assert record.state in ("stopping", "holding")
-    assert "not drivable" in (rig.control.safety.reason or "")
+    assert "not drivable" in (rig.control.reason or "")
 
 
 def test_a_takeover_built_while_the_rover_drove_on_starts_the_reference_at_the_rover() -> None:
@@ -180,8 +188,34 @@ def test_a_takeover_built_while_the_rover_drove_on_starts_the_reference_at_the_r
     rig.pose = Pose(rig.pose.x + 0.5, rig.pose.y, 0.0)  # a slow build: 0.5 m further on
     rig.feed()
     assert rig.control.install_path(request, request.build(), rig.clock.now())
-    gov = rig.control.governor
+    gov = rig.control.reference.governor
     assert gov is not None
     assert gov.robot_s_m == pytest.approx(0.5, abs=0.01)
     assert gov.s_m == pytest.approx(gov.robot_s_m, abs=1e-6)  # not 0.5 m behind the rover
     assert gov.rate == 1.0
+
+
+def test_a_mission_uploaded_just_before_a_stale_stop_is_the_one_resumed() -> None:
+    rig = Rig()
+    rig.control.set_mission(_zigzag(20), 0)
+    rig.tick()
+    assert rig.build_pending()
+    for _ in range(100):
+        record = rig.tick()
+        rig.pose = Pose(rig.pose.x + record.command.v * DT, rig.pose.y, 0.0)
+    new_end = (rig.pose.x + 10.0, 3.0)
+    rig.control.set_mission([(rig.pose.x + 5.0, 3.0), new_end], 0)
+    assert rig.tick().state == "tracking"  # the takeover's path is requested, not built yet
+    for _ in range(100):  # the poses stop before it is built: stop, hold
+        record = rig.tick_without_pose()
+    assert record.state == "holding"
+    assert not rig.control.reference.awaiting_path  # the request went with the stop
+    resumed = rig.tick()
+    assert resumed.state == "tracking"
+    # The resume drives the new mission (from rest, a new path), not the old path.
+    assert rig.control.reference.awaiting_path
+    assert rig.build_pending()
+    gov = rig.control.reference.governor
+    assert gov is not None
+    assert (gov.path.end_pose.x, gov.path.end_pose.y) == pytest.approx(new_end)
+    assert gov.path.sample(0.0).v == 0.0

@@ -7,7 +7,15 @@ import math
 from dataclasses import dataclass
 
 import pytest
-from neurotrack.service.control.safety import SafetyMonitor, SafetyParams, State, StopReason
+from neurotrack.service.control.limits import CommandLimiter
+from neurotrack.service.control.reference import MissionReference
+from neurotrack.service.control.safety import (
+    PoseGate,
+    SafetyMonitor,
+    SafetyParams,
+    State,
+    StopReason,
+)
 from neurotrack.service.control.scheduler import RateScheduler
 from neurotrack.service.control.tick import ControlLoop
 from neurotrack.service.transports.base import PoseSample, VehicleStatus
@@ -19,26 +27,34 @@ from neurotrack.waypoints import PathLimits
 
 DT = 0.02
 PARAMS = SafetyParams(pose_timeout_s=0.3, max_pose_jump_m=1.0, max_speed_mps=1.0,
-                      reanchor_after_s=3.0, vehicle_timeout_s=3.0, abort_distance_m=3.0,
-                      decel_mps2=1.0, yaw_decel_rad_s2=2.0)
+                      reanchor_after_s=3.0, vehicle_timeout_s=3.0, abort_distance_m=3.0)
+DECEL_MPS2, YAW_DECEL_RAD_S2 = 1.0, 2.0  # the stop's ramp
+# Limits loose enough that, while tracking, the limiter hands the tracker's command on
+# unchanged: these tests are about the state machine and the stop, not the slew.
+LOOSE = RoverLimits(10.0, 1e3, 10.0, 1e3)
 
 
 class Rig:
-    """A monitor, a fake clock, and helpers that feed it like the daemon does."""
+    """The pose gate, the monitor and the limiter on a fake clock, fed as the daemon does."""
 
     def __init__(self) -> None:
         self.clock = FakeClock(100.0)
+        self.poses = PoseGate(PARAMS)
         self.safety = SafetyMonitor(PARAMS)
+        self.limiter = CommandLimiter(LOOSE, DECEL_MPS2, YAW_DECEL_RAD_S2)
 
     def pose(self, x: float = 0.0, y: float = 0.0, theta: float = 0.0) -> bool:
-        return self.safety.on_pose(PoseSample(Pose(x, y, theta), self.clock.now()))
+        return self.poses.accept(PoseSample(Pose(x, y, theta), self.clock.now())) is None
 
     def status(self, guided: bool = True, armed: bool = True, mode: str = "GUIDED") -> None:
         self.safety.on_vehicle(VehicleStatus(guided, armed, mode, self.clock.now()))
 
     def tick(self, tracker: Command | None = None) -> Command:
-        self.safety.update(self.clock.now())
-        cmd = self.safety.command(tracker if self.safety.state is State.TRACKING else None, DT)
+        latest = self.poses.latest
+        self.safety.update(self.clock.now(), None if latest is None else latest.stamp_s,
+                           self.poses.rejection, self.limiter.at_rest)
+        cmd = self.limiter.limit(self.safety.state,
+                                 tracker if self.safety.state is State.TRACKING else None, DT)
         self.clock.advance(DT)
         return cmd
 
@@ -96,10 +112,10 @@ def test_stale_pose_decelerates_at_the_limit_then_holds_then_resumes_from_rest()
     # Full speed until the pose is stale, then down by decel * dt per tick.
     stopping = [(t, c) for t, c in speeds if t > lost_at + PARAMS.pose_timeout_s]
     for (_, a), (_, b) in itertools.pairwise(stopping):
-        assert a.v - b.v <= PARAMS.decel_mps2 * DT + 1e-12
+        assert a.v - b.v <= DECEL_MPS2 * DT + 1e-12
         assert b.v <= a.v
     zero_at = next(t for t, c in speeds if c == STOP)
-    assert zero_at - lost_at <= PARAMS.pose_timeout_s + 1.0 / PARAMS.decel_mps2 + 2 * DT
+    assert zero_at - lost_at <= PARAMS.pose_timeout_s + 1.0 / DECEL_MPS2 + 2 * DT
     rig.pose()
     rig.status()
     rig.tick(Command(0.0, 0.0))
@@ -117,12 +133,28 @@ def test_implausible_poses_are_rejected_counted_and_treated_as_stale(bad: Pose) 
     rig.tracking()
     for _ in range(40):
         rig.status()
-        assert rig.safety.on_pose(PoseSample(bad, rig.clock.now())) is False
+        assert rig.poses.accept(PoseSample(bad, rig.clock.now())) is not None
         rig.tick(Command(1.0, 0.0))
-    assert rig.safety.rejected_poses == 40
+    assert rig.poses.rejected == 40
     assert rig.safety.state in (State.STOPPING, State.HOLDING)
     assert rig.safety.stop_reason is StopReason.STALE_POSE
-    assert rig.safety.last_pose == Pose(0.0, 0.0, 0.0)
+    assert (rig.safety.reason or "").startswith("pose stale or rejected: ")  # and says why
+    assert rig.poses.latest is not None
+    assert rig.poses.latest.pose == Pose(0.0, 0.0, 0.0)
+
+
+def test_a_refused_pose_followed_by_good_ones_is_not_blamed_for_a_later_stale_stop() -> None:
+    rig = Rig()
+    rig.tracking()
+    assert not rig.pose(5.0, 0.0)  # a glitch
+    assert "jumped" in (rig.poses.rejection or "")
+    assert rig.pose()  # good poses again: the glitch is over
+    assert rig.poses.rejection is None
+    for _ in range(40):  # then the stream stops
+        rig.status()
+        rig.tick(Command(1.0, 0.0))
+    assert rig.safety.stop_reason is StopReason.STALE_POSE
+    assert rig.safety.reason == "pose stale or rejected"
 
 
 def test_a_jump_within_the_motion_allowance_is_accepted() -> None:
@@ -132,13 +164,13 @@ def test_a_jump_within_the_motion_allowance_is_accepted() -> None:
     assert rig.pose(1.4, 0.0)  # 1.0 m jump allowance + 1 m/s * 0.5 s
     rig.clock.advance(0.02)
     assert not rig.pose(3.0, 0.0)
-    assert "jumped" in (rig.safety.last_rejection or "")
+    assert "jumped" in (rig.poses.rejection or "")
 
 
 def test_out_of_order_poses_are_rejected() -> None:
     rig = Rig()
     rig.pose()
-    assert not rig.safety.on_pose(PoseSample(Pose(0, 0, 0), rig.clock.now() - 0.1))
+    assert rig.poses.accept(PoseSample(Pose(0, 0, 0), rig.clock.now() - 0.1)) is not None
 
 
 def test_after_a_long_silence_a_far_pose_becomes_the_new_anchor() -> None:
@@ -267,37 +299,41 @@ class ScriptedTracker:
         self.resets += 1
 
 
-def _control(command: Command) -> tuple[ControlLoop, Rig]:
-    rig = Rig()
-    limits = RoverLimits(1.0, 1.0, 1.5, 3.0)
-    loop = ControlLoop(ScriptedTracker(command), rig.safety, PathLimits(cruise_speed_mps=0.8),
-                       limits, max_lead_m=1.0)
+def _loop(tracker: ScriptedTracker, hold_after_s: float = 0.06) -> ControlLoop:
+    loop = ControlLoop(poses=PoseGate(PARAMS), safety=SafetyMonitor(PARAMS),
+                       reference=MissionReference(PathLimits(cruise_speed_mps=0.8), max_lead_m=1.0),
+                       tracker=tracker, limiter=CommandLimiter(RoverLimits(1.0, 1.0, 1.5, 3.0)),
+                       hold_after_s=hold_after_s)
     loop.set_mission([(10.0, 0.0)], 0)
-    return loop, rig
+    return loop
 
 
-def _run(loop: ControlLoop, rig: Rig, ticks: int) -> list[Command]:
-    sched = RateScheduler(50.0, rig.clock.now())
+def _control(command: Command) -> tuple[ControlLoop, FakeClock]:
+    return _loop(ScriptedTracker(command)), FakeClock(100.0)
+
+
+def _run(loop: ControlLoop, clock: FakeClock, ticks: int) -> list[Command]:
+    sched = RateScheduler(50.0, clock.now())
     out = []
     for _ in range(ticks):
-        rig.status()
-        rig.pose()
-        out.append(loop.tick(sched.on_wake(rig.clock.now())).command)
-        rig.clock.advance(DT)
+        loop.on_vehicle(VehicleStatus(True, True, "GUIDED", clock.now()))
+        loop.on_pose(PoseSample(Pose(0.0, 0.0, 0.0), clock.now()))
+        out.append(loop.tick(sched.on_wake(clock.now())).command)
+        clock.advance(DT)
     return out
 
 
 @pytest.mark.parametrize("bad", [Command(math.nan, 0.0), Command(0.0, math.inf)])
 def test_a_non_finite_controller_output_never_leaves_the_service(bad: Command) -> None:
-    loop, rig = _control(bad)
-    for cmd in _run(loop, rig, 20):
+    loop, clock = _control(bad)
+    for cmd in _run(loop, clock, 20):
         assert cmd == STOP
     assert loop.controller_faults == 20
 
 
 def test_commands_are_clamped_to_the_limits_and_never_jump() -> None:
-    loop, rig = _control(Command(50.0, -40.0))
-    cmds = _run(loop, rig, 200)
+    loop, clock = _control(Command(50.0, -40.0))
+    cmds = _run(loop, clock, 200)
     assert max(c.v for c in cmds) == pytest.approx(1.0)
     assert min(c.w for c in cmds) == pytest.approx(-1.5)
     for a, b in zip([STOP, *cmds], cmds, strict=False):
@@ -307,19 +343,17 @@ def test_commands_are_clamped_to_the_limits_and_never_jump() -> None:
 
 def test_a_pose_that_stops_updating_holds_the_last_command_instead_of_chasing_it() -> None:
     tracker = ScriptedTracker(Command(0.5, 0.2))
-    rig = Rig()
-    loop = ControlLoop(tracker, rig.safety, PathLimits(cruise_speed_mps=0.8),
-                       RoverLimits(1.0, 1.0, 1.5, 3.0), max_lead_m=1.0, hold_after_s=0.06)
-    loop.set_mission([(10.0, 0.0)], 0)
-    moving = _run(loop, rig, 60)[-1]
+    clock = FakeClock(100.0)
+    loop = _loop(tracker, hold_after_s=0.06)
+    moving = _run(loop, clock, 60)[-1]
     assert moving == Command(0.5, 0.2)
     tracker.command = Command(1.0, 1.0)  # what it would do with the aging pose
-    sched = RateScheduler(50.0, rig.clock.now())
+    sched = RateScheduler(50.0, clock.now())
     held = []
     for _ in range(14):  # 0.28 s without a new pose: not yet stale (0.3 s)
-        rig.status()
-        held.append(loop.tick(sched.on_wake(rig.clock.now())))
-        rig.clock.advance(DT)
+        loop.on_vehicle(VehicleStatus(True, True, "GUIDED", clock.now()))
+        held.append(loop.tick(sched.on_wake(clock.now())))
+        clock.advance(DT)
     assert all(r.state == "tracking" for r in held)
     # Poses 20, 40, 60 ms old are still used (the command slews towards the new
     # output); from 80 ms on the last command is held, unchanged, until the stop.

@@ -1,0 +1,319 @@
+"""The reference step of a tick: the mission, its path, and where on it the rover is.
+
+:class:`MissionReference` owns the mission's waypoints, the path built from the
+rover through the waypoints still ahead, and the
+:class:`~neurotrack.governor.ReferenceGovernor` that moves the reference along it
+(and projects the rover onto it). Each tracking tick :meth:`MissionReference.advance`
+hands the tracker a desired state, with the rover's cross-track error and whether
+the mission is done.
+
+Building a path costs time that grows with the mission (milliseconds for a few
+points, more for hundreds). With ``defer_builds`` no tick builds one: the step
+files a :class:`PathRequest`, the owner of the loop (the daemon) takes it with
+:meth:`~MissionReference.claim_request`, builds it elsewhere (a worker thread) and
+hands the result back between ticks (:meth:`~MissionReference.install`). A path
+from rest is used only if the rover is still within ``START_OFFSET_M`` of the
+pose it was built from, a takeover's within ``TAKEOVER_OFFSET_M`` (the rover
+drove on meanwhile, v times the build time, along the path's first leg: the
+reference starts at its projection); otherwise it is built again from the newest
+pose.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from bisect import bisect_right
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from neurotrack.geometry import DesiredState, Pose
+from neurotrack.governor import ReferenceGovernor
+from neurotrack.waypoints import PathLimits, WaypointPath
+
+_log = logging.getLogger(__name__)
+START_OFFSET_M = 0.1  # a path built off the tick is used if the rover is this close to its start
+TAKEOVER_OFFSET_M = 2.0  # ... or this close for a takeover (moving on; the reference starts
+#                          at the rover's projection, not behind it)
+
+
+@dataclass(frozen=True, slots=True)
+class PathRequest:
+    """A waypoint path to build off the control tick (``defer_builds``).
+
+    Immutable inputs only, so :meth:`build` may run in a worker thread.
+
+    Attributes:
+        generation: which request this is (a newer one supersedes it).
+        points: the path's points, the rover's position first [m, ENU].
+        limits: how the points become a path.
+        start_speed_mps: path speed at its start [m/s] (0 from rest, v for a takeover).
+        start_heading_rad: path heading at its start (the rover's) [rad].
+        start_pose: the rover's pose the request was made from.
+        first_wp: mission index of the path's second point.
+    """
+
+    generation: int
+    points: tuple[tuple[float, float], ...]
+    limits: PathLimits
+    start_speed_mps: float
+    start_heading_rad: float
+    start_pose: Pose
+    first_wp: int
+
+    def build(self) -> WaypointPath:
+        """Build the path (pure computation; raises ValueError for an undrivable one)."""
+        return WaypointPath.build(self.points, self.limits, self.start_speed_mps,
+                                  self.start_heading_rad)
+
+
+@dataclass(frozen=True, slots=True)
+class ReferenceStep:
+    """What the reference step hands on for one tick.
+
+    Attributes:
+        desired: the desired state for the tracker.
+        cross_track_m: the rover's distance from the path, at its projection [m].
+        done: the mission is complete (see :attr:`ReferenceGovernor.done`).
+    """
+
+    desired: DesiredState
+    cross_track_m: float
+    done: bool
+
+
+class Install(enum.Enum):
+    """What became of a path handed to :meth:`MissionReference.install`."""
+
+    USED = "used"
+    DROPPED = "dropped"  # superseded (new mission, left TRACKING) or no pose
+    REQUESTED_AGAIN = "requested again"  # the rover moved too far: built again from its pose
+
+
+@dataclass(frozen=True, slots=True)
+class _ActivePath:
+    governor: ReferenceGovernor
+    first_wp: int  # mission index of the path's second point
+    mission: int  # which mission it was built for (see MissionReference._mission)
+
+
+class MissionReference:
+    """The reference step (see the module docstring).
+
+    Args:
+        path_limits: how waypoints become a path.
+        max_lead_m: the governor's lead limit [m].
+        defer_builds: build paths off the tick (see above); False = at once.
+    """
+
+    def __init__(self, path_limits: PathLimits, max_lead_m: float,
+                 defer_builds: bool = False) -> None:
+        self.path_limits = path_limits
+        self.max_lead_m = max_lead_m
+        self.defer_builds = defer_builds
+        self.waypoints: tuple[tuple[float, float], ...] = ()
+        self._mission = 0  # bumped by every set_mission
+        self._start = 0  # mission index of the first waypoint still ahead, without a path
+        self._active: _ActivePath | None = None
+        self._generation = 0
+        self._awaited: PathRequest | None = None  # the request whose path is awaited
+        self._claimed = False
+        self.path_builds = 0  # paths built (at once) or requested (deferred)
+        self.path_errors = 0
+
+    # ----------------------------------------------------------------- views
+
+    @property
+    def governor(self) -> ReferenceGovernor | None:
+        """The governor of the path being driven (None without one)."""
+        return None if self._active is None else self._active.governor
+
+    @property
+    def has_path(self) -> bool:
+        """A path is being driven (possibly the previous mission's, during a takeover)."""
+        return self._active is not None
+
+    @property
+    def awaiting_path(self) -> bool:
+        """A path requested off the tick has not been installed yet."""
+        return self._awaited is not None
+
+    @property
+    def progress(self) -> float | None:
+        """Progress along the path being driven, 0..1 (None without one)."""
+        return None if self._active is None else self._active.governor.progress
+
+    @property
+    def waypoint_index(self) -> int | None:
+        """Mission index of the waypoint being driven to (None without a path)."""
+        active = self._active
+        if active is None:
+            return None
+        gov = active.governor
+        passed = gov.robot_s_m + self.path_limits.arrival_tolerance_m
+        # The first waypoint after the first whose arc length is beyond ``passed``
+        # (waypoint_s never decreases): a bisection, not a scan of the mission.
+        ws = gov.path.waypoint_s
+        j = bisect_right(ws, passed, 1)
+        return active.first_wp + min(j, len(ws) - 1) - 1
+
+    # ----------------------------------------------------------------- events
+
+    def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int,
+                    keep_driving: bool) -> bool:
+        """Load a mission (empty = cleared); returns True if it has a waypoint to drive to.
+
+        Args:
+            waypoints_enu: the mission's waypoints [m, ENU].
+            start_index: the first one to drive to.
+            keep_driving: the rover is tracking: keep driving the current path until the
+                new one is ready (:meth:`take_over`), for a takeover without a jump.
+        """
+        self._mission += 1
+        self.waypoints = tuple((float(x), float(y)) for x, y in waypoints_enu)
+        self._start = min(max(start_index, 0), len(self.waypoints))
+        has = self._start < len(self.waypoints)
+        if not (has and keep_driving):
+            self._active = None
+        self._awaited = None  # a path for the previous mission is not wanted any more
+        return has
+
+    def begin(self, pose: Pose, resume: bool) -> ValueError | None:
+        """Entering TRACKING: resume the path at the rover, or a new path from rest.
+
+        Returns the error if a path built at once was not drivable (else None).
+        """
+        current = self._current()
+        if resume and current is not None:
+            current.governor.reset_from(pose)
+            return None
+        self._start = self._first_ahead()
+        failure = self._submit(pose, 0.0, self.waypoints[self._start:], self._start)
+        if self.defer_builds:
+            self._active = None  # from rest: zero until the new path is installed
+        return failure
+
+    def take_over(self, pose: Pose, speed_mps: float) -> ValueError | None:
+        """While tracking: a path for this mission from the rover, at its speed, if none is
+        being driven or built (a new mission arrived while tracking).
+
+        Meanwhile the previous mission's path, if any, is driven on. Returns the error
+        if a path built at once was not drivable (else None).
+        """
+        if self._current() is not None or self._awaited is not None:
+            return None
+        old, self._active = self._active, None
+        speed = min(max(speed_mps, 0.0), self.path_limits.cruise_speed_mps)
+        failure = self._submit(pose, speed, self.waypoints[self._start:], self._start)
+        if self.defer_builds:
+            self._active = old  # keep driving the old path until the new one is ready
+        return failure
+
+    def drop_request(self) -> None:
+        """Not tracking any more: a path being built is not wanted."""
+        self._awaited = None
+
+    # ----------------------------------------------------------------- the tick
+
+    def advance(self, dt_s: float, pose: Pose) -> ReferenceStep | None:
+        """Move the reference on by ``dt_s`` [s] for the rover at ``pose`` (None: no path).
+
+        Raises:
+            ValueError: from the governor (a non-finite pose or dt).
+        """
+        active = self._active
+        if active is None:
+            return None
+        gov = active.governor
+        desired = gov.advance(dt_s, pose)
+        # The governor has just projected the rover onto the path near its last
+        # projection (so a crossing leg cannot capture it): the distance to that
+        # point is the cross-track error, without a second, whole-path search.
+        on_x, on_y, _, _ = gov.path.geometry_at_s(gov.robot_s_m)
+        cross = math.hypot(pose.x - on_x, pose.y - on_y)
+        # (During a takeover the old mission's end is not this mission's.)
+        return ReferenceStep(desired, cross, gov.done and active.mission == self._mission)
+
+    # ----------------------------------------------------------------- building
+
+    def claim_request(self) -> PathRequest | None:
+        """The path request to build now, once (None if there is none or it is claimed)."""
+        if self._awaited is None or self._claimed:
+            return None
+        self._claimed = True
+        return self._awaited
+
+    def install(self, request: PathRequest, result: WaypointPath | ValueError,
+                pose: Pose | None, speed_mps: float) -> Install | ValueError:
+        """Hand over a built path (or the ValueError building it raised), between ticks.
+
+        Args:
+            request: the request it was built from.
+            result: the path, or the error.
+            pose: the rover's newest pose.
+            speed_mps: the speed commanded now [m/s] (for a takeover built again).
+
+        Returns:
+            What became of it, or the error if the mission is not drivable.
+        """
+        if request is not self._awaited:
+            return Install.DROPPED
+        self._awaited = None
+        if isinstance(result, ValueError):
+            return self._reject(result)
+        if pose is None:
+            return Install.DROPPED
+        start = request.start_pose
+        moving = request.start_speed_mps > 0.0
+        limit_m = TAKEOVER_OFFSET_M if moving else START_OFFSET_M
+        if math.hypot(pose.x - start.x, pose.y - start.y) > limit_m:
+            # Again from the newest pose, at the speed the rover has now.
+            speed = min(max(speed_mps, 0.0), self.path_limits.cruise_speed_mps) if moving else 0.0
+            self._submit(pose, speed, request.points[1:], request.first_wp)
+            return Install.REQUESTED_AGAIN
+        self._use(request, result)
+        if moving and self._active is not None:
+            # The rover drove on while the path was built: start the reference at its
+            # projection (at the path's own speed there), not a few cm behind it.
+            self._active.governor.start_at(pose)
+        return Install.USED
+
+    def _current(self) -> _ActivePath | None:
+        """The path being driven if it is this mission's."""
+        active = self._active
+        return active if active is not None and active.mission == self._mission else None
+
+    def _first_ahead(self) -> int:
+        """Mission index of the first waypoint not yet reached."""
+        if self._current() is None:
+            return self._start
+        index = self.waypoint_index
+        return len(self.waypoints) if index is None else index
+
+    def _submit(self, pose: Pose, start_speed_mps: float,
+                points: Sequence[tuple[float, float]], first_wp: int) -> ValueError | None:
+        """Build the path from ``pose`` through ``points`` now, or file the request."""
+        self._generation += 1
+        request = PathRequest(self._generation, ((pose.x, pose.y), *points), self.path_limits,
+                              start_speed_mps, pose.theta, pose, first_wp)
+        self.path_builds += 1
+        if self.defer_builds:
+            self._awaited, self._claimed = request, False
+            return None
+        try:
+            path = request.build()
+        except ValueError as exc:
+            return self._reject(exc)
+        self._use(request, path)
+        return None
+
+    def _reject(self, exc: ValueError) -> ValueError:
+        self.path_errors += 1
+        _log.warning("event=path_rejected reason=%r", str(exc))
+        self._active = None
+        return exc
+
+    def _use(self, request: PathRequest, path: WaypointPath) -> None:
+        governor = ReferenceGovernor(path, self.max_lead_m)
+        self._active = _ActivePath(governor, request.first_wp, self._mission)
