@@ -156,6 +156,9 @@ class Daemon:
         self._reboots_seen = 0
         self._last_status_real_s = -math.inf
         self._build: tuple[PathRequest, asyncio.Future[WaypointPath]] | None = None
+        self._mission_seqs: tuple[int, ...] = ()  # item seq of each waypoint the loop drives
+        self._vehicle: VehicleStatus | None = None  # the last vehicle status, for telemetry
+        self._speed_mps: float | None = None  # ground speed of the last accepted pose
 
     # ----------------------------------------------------------------- setup
 
@@ -174,6 +177,7 @@ class Daemon:
         current = server.current
         if current is not None and not current.is_empty:
             self.control.set_mission(current.waypoints_enu, current.start_index)
+            self._mission_seqs = current.waypoint_seqs
             _log.info("event=mission_reloaded waypoints=%d start=%d path=%s",
                       len(current.waypoints_enu), current.start_index,
                       self.config.storage.mission_path)
@@ -294,6 +298,8 @@ class Daemon:
             rejection = self.control.on_pose(event)
             if rejection is not None:
                 self._limited.log(logging.WARNING, "pose_rejected", "reason=%r", rejection)
+            else:
+                self._speed_mps = event.speed_mps  # telemetry only
         elif isinstance(event, VehicleStatus):
             self._on_vehicle(event)
         elif isinstance(event, GlobalOrigin):
@@ -313,15 +319,19 @@ class Daemon:
             self._engage_wanted.set()  # auto_engage may engage again after a reboot
         self._reboots_seen = reboots
         self._last_vehicle_s = status.stamp_s
+        self._vehicle = status  # telemetry only; safety keeps its own
         self.control.on_vehicle(status)
 
     def _on_mavlink(self, msg: MavMessage, link: MavlinkLink) -> None:
         if self.missions is not None:
             self.missions.handle(msg, link)
+        if self.telemetry is not None:
+            self.telemetry.handle(msg, link)
 
     def _on_mission(self, mission: Mission) -> None:
         waypoints = () if mission.is_empty else mission.waypoints_enu
         self.control.set_mission(waypoints, mission.start_index)
+        self._mission_seqs = () if mission.is_empty else mission.waypoint_seqs
         _log.info("event=mission_loaded waypoints=%d start=%d state=%s", len(waypoints),
                   mission.start_index, self.control.state.name.lower())
         if waypoints:
@@ -413,15 +423,33 @@ class Daemon:
             self.notifier.status(self._status_text())
 
     def snapshot(self, record: TickRecord) -> StatusSnapshot:
-        """The telemetry snapshot of a tick."""
+        """The telemetry snapshot of a tick (nothing about a vehicle that is gone)."""
         err = record.error
-        return StatusSnapshot(
+        vehicle, pose = self._vehicle, record.pose
+        snap = StatusSnapshot(
             state=record.state, cross_track_m=record.cross_track_m,
             pos_error_m=None if err is None else math.hypot(err.e_d, err.e_l),
             rate_hz=self.stats.rate_hz(record.t), missed_ticks=self.stats.missed,
-            rejected_poses=self.rejected_poses, waypoint_index=record.waypoint_index,
+            rejected_poses=self.rejected_poses,
+            waypoint_index=self._item_seq(record.waypoint_index),
             pose_age_s=record.pose_age_s, progress=record.progress,
-            engaged=record.engaged, reason=record.reason)
+            engaged=record.engaged, reason=record.reason,
+            mode=None if vehicle is None else vehicle.custom_mode,
+            armed=None if vehicle is None else vehicle.armed,
+            vehicle_age_s=None if vehicle is None else max(record.t - vehicle.stamp_s, 0.0),
+            x_m=None if pose is None else pose.x, y_m=None if pose is None else pose.y,
+            speed_mps=None if pose is None else self._speed_mps,
+            command_speed_mps=record.command.v)
+        timeout_s = self.config.safety.vehicle_timeout_s
+        lost = vehicle is None or record.t - vehicle.stamp_s > timeout_s
+        return snap.without_vehicle() if lost else snap
+
+    def _item_seq(self, waypoint_index: int | None) -> int | None:
+        """The mission seq of a waypoint index (ground stations count items, home = 0)."""
+        if waypoint_index is None:
+            return None
+        seqs = self._mission_seqs
+        return seqs[waypoint_index] if 0 <= waypoint_index < len(seqs) else None
 
     @property
     def rejected_poses(self) -> int:

@@ -6,17 +6,31 @@ docs/ARCHITECTURE.md, decoded by ``neurotrack status``), and a change of state
 (or of the reason for it) goes out at once as a STATUSTEXT, chunked per MAVLink 2
 when longer than 50 characters. An unknown quantity (no pose yet, no mission) is
 sent as NaN: a NAMED_VALUE_FLOAT has no "absent", and a stale number would lie.
+A daemon that has lost its vehicle (no status for ``safety.vehicle_timeout_s``)
+publishes none of what it knew about it: mode, armed, position, speed, current
+item and progress go out unknown (:meth:`StatusSnapshot.without_vehicle`).
 
     NT_STATE    0 idle, 1 tracking, 2 stopping, 3 holding
     NT_XTRACK   cross-track error [m]          NT_POSERR  position error [m]
     NT_RATE     control loop rate [Hz]         NT_MISSED  missed ticks (count)
-    NT_REJECT   rejected poses (count)         NT_WP      current waypoint index
+    NT_REJECT   rejected poses (count)         NT_WP      current mission item (seq)
     NT_PAGE     pose age [s]                   NT_PROG    mission progress 0..1
-    NT_ENGAGED  1 if the vehicle is GUIDED and armed, else 0
+    NT_MODE     vehicle custom mode (HEARTBEAT.custom_mode; ArduPilot Rover numbers)
+    NT_ARMED    1 armed, 0 disarmed            NT_VAGE    vehicle status age [s]
+    NT_X        position x east [m]            NT_Y       position y north [m]
+    NT_SPEED    ground speed [m/s]             NT_VCMD    commanded speed [m/s]
+    NT_ENGAGED  1 if the vehicle is GUIDED and armed, else 0 (always the last of a batch)
+
+The STATUSTEXT of the current state is announced on every change and, so that a
+ground station started later can show why the daemon is idle or holding, sent
+again on request: COMMAND_LONG MAV_CMD_REQUEST_MESSAGE (512) with param1 = 253
+(STATUSTEXT) addressed to the daemon is answered with COMMAND_ACK and that text,
+on the link it came from (:meth:`Telemetry.handle`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Sequence
@@ -28,12 +42,16 @@ STATE_NAMES: dict[int, str] = {code: name for name, code in STATE_CODES.items()}
 
 NAMES = (
     "NT_STATE", "NT_XTRACK", "NT_POSERR", "NT_RATE", "NT_MISSED", "NT_REJECT",
-    "NT_WP", "NT_PAGE", "NT_PROG", "NT_ENGAGED",
+    "NT_WP", "NT_PAGE", "NT_PROG", "NT_MODE", "NT_ARMED", "NT_VAGE", "NT_X", "NT_Y",
+    "NT_SPEED", "NT_VCMD", "NT_ENGAGED",
 )
 
 SEVERITY_WARNING = 4  # MAV_SEVERITY_WARNING
 SEVERITY_INFO = 6  # MAV_SEVERITY_INFO
 STATUSTEXT_CHUNK = 50
+CMD_REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE
+MSG_ID_STATUSTEXT = 253
+RESULT_ACCEPTED = 0  # MAV_RESULT_ACCEPTED
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,11 +65,20 @@ class StatusSnapshot:
         rate_hz: measured control loop rate [Hz].
         missed_ticks: control ticks missed so far (count).
         rejected_poses: poses the transport rejected so far (count).
-        waypoint_index: index of the waypoint being approached, None without a mission.
+        waypoint_index: seq of the mission item being approached (as ground stations
+            count: an ArduPilot home item is 0), None without a mission.
         pose_age_s: age of the latest pose [s], None before the first.
         progress: mission progress 0..1 (1 = done), None without a mission.
         engaged: the vehicle is in GUIDED and armed.
         reason: why the daemon is in this state (e.g. "stale pose"), if any.
+        mode: the vehicle's custom mode number (ArduPilot Rover: 15 GUIDED), None if
+            unknown or the link has none (CAN).
+        armed: the vehicle is armed, None if unknown.
+        vehicle_age_s: time since the last vehicle status [s], None before the first.
+        x_m: the rover's position, x east [m], None without a pose.
+        y_m: the rover's position, y north [m], None without a pose.
+        speed_mps: ground speed reported by the pose source [m/s], None if it has none.
+        command_speed_mps: the speed command last sent [m/s].
     """
 
     state: str
@@ -65,6 +92,23 @@ class StatusSnapshot:
     progress: float | None
     engaged: bool
     reason: str | None = None
+    mode: int | None = None
+    armed: bool | None = None
+    vehicle_age_s: float | None = None
+    x_m: float | None = None
+    y_m: float | None = None
+    speed_mps: float | None = None
+    command_speed_mps: float | None = None
+
+    def without_vehicle(self) -> StatusSnapshot:
+        """This snapshot with everything known only from the vehicle unknown.
+
+        For a vehicle that is gone: its mode, armed state, position and speed, and
+        the current item and progress measured along its path, would all be stale.
+        """
+        return dataclasses.replace(
+            self, cross_track_m=None, pos_error_m=None, waypoint_index=None, progress=None,
+            mode=None, armed=None, x_m=None, y_m=None, speed_mps=None)
 
 
 class TelemetryLink(Protocol):
@@ -77,6 +121,10 @@ class TelemetryLink(Protocol):
 
 
 def _opt(value: float | None) -> float:
+    return math.nan if value is None else float(value)
+
+
+def _flag(value: bool | None) -> float:
     return math.nan if value is None else float(value)
 
 
@@ -100,6 +148,13 @@ def snapshot_values(snapshot: StatusSnapshot) -> list[tuple[str, float]]:
         ("NT_WP", _opt(snapshot.waypoint_index)),
         ("NT_PAGE", _opt(snapshot.pose_age_s)),
         ("NT_PROG", _opt(snapshot.progress)),
+        ("NT_MODE", _opt(snapshot.mode)),
+        ("NT_ARMED", _flag(snapshot.armed)),
+        ("NT_VAGE", _opt(snapshot.vehicle_age_s)),
+        ("NT_X", _opt(snapshot.x_m)),
+        ("NT_Y", _opt(snapshot.y_m)),
+        ("NT_SPEED", _opt(snapshot.speed_mps)),
+        ("NT_VCMD", _opt(snapshot.command_speed_mps)),
         ("NT_ENGAGED", 1.0 if snapshot.engaged else 0.0),
     ]
 
@@ -125,6 +180,7 @@ class Telemetry:
         self.period_s = 1.0 / rate_hz
         self._next_values_s: float | None = None
         self._announced: tuple[str, str | None] | None = None
+        self._state_text: tuple[str, int] | None = None  # (text, severity) last announced
         self._text_ids = itertools.cycle(range(1, 65536))
         self.values_sent = 0
         self.texts_sent = 0
@@ -140,13 +196,15 @@ class Telemetry:
         if key != self._announced:
             self._announced = key
             severity = SEVERITY_WARNING if snapshot.state == "stopping" else SEVERITY_INFO
-            self.send_text(state_text(snapshot), severity)
+            self._state_text = (state_text(snapshot), severity)
+            self.send_text(*self._state_text)
         if self._next_values_s is None or now >= self._next_values_s:
             self._next_values_s = now + self.period_s
             self._send_values(values, now)
 
-    def send_text(self, text: str, severity: int = SEVERITY_INFO) -> None:
-        """Send a STATUSTEXT on every link, in 50-character chunks if needed."""
+    def send_text(self, text: str, severity: int = SEVERITY_INFO,
+                  links: Sequence[TelemetryLink] | None = None) -> None:
+        """Send a STATUSTEXT on every link (or on ``links``), in 50-character chunks."""
         data = text.encode("utf-8", errors="replace")
         if len(data) <= STATUSTEXT_CHUNK:
             chunks, text_id = [data], 0
@@ -155,10 +213,27 @@ class Telemetry:
             if len(chunks[-1]) == STATUSTEXT_CHUNK:
                 chunks.append(b"")  # a short (empty) last chunk marks the end
             text_id = next(self._text_ids)
-        for link in self.links:
+        for link in self.links if links is None else links:
             for seq, chunk in enumerate(chunks):
                 link.send(link.mav.statustext_encode(severity, chunk, text_id, seq))
         self.texts_sent += 1
+
+    def handle(self, msg: Any, link: TelemetryLink) -> None:
+        """Answer a request for the current state text (see the module docstring).
+
+        Anything else, or a request addressed to another component, is ignored.
+        """
+        if msg.get_type() != "COMMAND_LONG" or msg.command != CMD_REQUEST_MESSAGE:
+            return
+        if int(msg.param1) != MSG_ID_STATUSTEXT:
+            return  # another message: not ours to refuse (a mission/param handler may answer)
+        mav = link.mav
+        if (msg.target_system, msg.target_component) != (mav.srcSystem, mav.srcComponent):
+            return
+        source = (msg.get_srcSystem(), msg.get_srcComponent())
+        link.send(mav.command_ack_encode(CMD_REQUEST_MESSAGE, RESULT_ACCEPTED, 0, 0, *source))
+        if self._state_text is not None:
+            self.send_text(*self._state_text, links=[link])
 
     def _send_values(self, values: list[tuple[str, float]], now: float) -> None:
         boot_ms = int(now * 1000.0) & 0xFFFFFFFF

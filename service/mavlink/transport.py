@@ -351,6 +351,7 @@ class MavlinkTransport(Transport):
             armed=bool(msg.base_mode & ARMED_FLAG),
             mode_name=ROVER_MODES.get(mode, f"MODE_{mode}"),
             stamp_s=now,
+            custom_mode=mode,
         )
         if self._engagement is not None:
             self._engagement.observe(self._status)
@@ -397,7 +398,9 @@ class MavlinkTransport(Transport):
             self.counters.bump("non_finite_pose")
             return
         self.counters.poses_received += 1
-        self._put(PoseSample(pose, now, boot_ms / 1000.0))
+        speed = math.hypot(float(msg.vx), float(msg.vy))
+        self._put(PoseSample(pose, now, boot_ms / 1000.0,
+                             speed if math.isfinite(speed) else None))
 
     def _on_origin(self, msg: MavMessage, now: float) -> None:
         lat, lon, alt = msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0

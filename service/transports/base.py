@@ -38,11 +38,13 @@ class PoseSample:
         pose: the rover's pose (ENU, SI).
         stamp_s: daemon clock time at reception [s] (the clock the loop uses).
         source_time_s: the sender's own timestamp [s] (e.g. time_boot_ms), if any.
+        speed_mps: ground speed the sender measured [m/s] (>= 0), if it sends one.
     """
 
     pose: Pose
     stamp_s: float
     source_time_s: float | None = None
+    speed_mps: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,12 +56,14 @@ class VehicleStatus:
         armed: the vehicle is armed.
         mode_name: human-readable mode ("GUIDED", "MANUAL", "HOLD", ...).
         stamp_s: daemon clock time at reception [s].
+        custom_mode: the autopilot's mode number (HEARTBEAT.custom_mode), if it has one.
     """
 
     guided: bool
     armed: bool
     mode_name: str
     stamp_s: float
+    custom_mode: int | None = None
 
     @property
     def engaged(self) -> bool:

@@ -80,10 +80,11 @@ class MemoryVehicle:
         stamp = self.clock.now() if stamp_s is None else stamp_s
         self._push(PoseSample(pose, stamp))
 
-    def send_status(self, *, guided: bool, armed: bool, mode_name: str | None = None) -> None:
+    def send_status(self, *, guided: bool, armed: bool, mode_name: str | None = None,
+                    custom_mode: int | None = None) -> None:
         """Deliver a vehicle status (a heartbeat)."""
         name = mode_name or ("GUIDED" if guided else "MANUAL")
-        self._push(VehicleStatus(guided, armed, name, self.clock.now()))
+        self._push(VehicleStatus(guided, armed, name, self.clock.now(), custom_mode))
 
     def send_origin(self, lat_deg: float, lon_deg: float, alt_m: float = 0.0) -> None:
         """Deliver the vehicle's global origin."""

@@ -56,6 +56,7 @@ class FakeRover:
     guided: bool = True
     armed: bool = True
     send_poses: bool = True
+    send_heartbeats: bool = True
     pose_offset: tuple[float, float] = (0.0, 0.0)
     trace: list[tuple[float, float, float, float]] = field(default_factory=list)
 
@@ -78,8 +79,9 @@ class FakeRover:
             if self.send_poses:
                 dx, dy = self.pose_offset
                 self.vehicle.send_pose(Pose(self.x + dx, self.y + dy, self.theta))
-            if now >= next_status:
-                self.vehicle.send_status(guided=self.guided, armed=self.armed)
+            if now >= next_status and self.send_heartbeats:
+                self.vehicle.send_status(guided=self.guided, armed=self.armed,
+                                         custom_mode=15 if self.guided else 0)
                 next_status = now + 0.5
 
 
@@ -246,6 +248,38 @@ def test_leaving_guided_stops_commanding_motion_at_once_and_goes_idle(harness: R
         assert all(c.v == 0.0 and c.w == 0.0 for c in later)
         assert h.daemon.control.reason == "vehicle in MANUAL, not GUIDED"
         assert h.rover.vehicle.channel.engage_requests == 0, "never re-engages without auto_engage"
+
+    harness(test)
+
+
+HOME = MissionItem(seq=0, frame=0, command=16, x=47.0, y=8.0)  # an ArduPilot home item
+
+
+@pytest.mark.parametrize("harness", [[]], indirect=True)
+def test_telemetry_counts_items_as_ground_stations_do_and_forgets_a_lost_vehicle(
+        harness: Run) -> None:
+    async def test(h: Harness) -> None:
+        await h.wait_for(h.daemon.ready.is_set, 10.0)
+        items = [HOME, *(MissionItem(seq=i, frame=1, command=16, x=north, y=east)
+                         for i, (east, north) in enumerate([(6.0, 0.0), (6.0, 6.0)], start=1))]
+        h.daemon._on_mission(build_mission(items, None, 1e4))
+        await h.wait_for(lambda: h.rover.vehicle.last_command is not None
+                         and h.rover.vehicle.last_command.v > 0.3, 15.0)
+        assert h.daemon.last_record is not None
+        snap = h.daemon.snapshot(h.daemon.last_record)
+        assert snap.waypoint_index == 1, "the first waypoint after home is item 1"
+        assert (snap.mode, snap.armed) == (15, True)
+        assert snap.x_m == pytest.approx(h.rover.x, abs=0.2)
+        assert snap.y_m == pytest.approx(h.rover.y, abs=0.2)
+        assert snap.command_speed_mps is not None
+        assert snap.command_speed_mps > 0.3
+        h.rover.send_heartbeats = False
+        await h.wait_for(lambda: h.daemon.state is State.IDLE, 10.0)
+        snap = h.daemon.snapshot(h.daemon.last_record)
+        assert (snap.waypoint_index, snap.progress, snap.x_m, snap.mode) == (
+            None, None, None, None)
+        assert snap.vehicle_age_s is not None
+        assert snap.vehicle_age_s > h.daemon.config.safety.vehicle_timeout_s
 
     harness(test)
 

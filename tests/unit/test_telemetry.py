@@ -16,6 +16,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 TRACKING = StatusSnapshot(
     state="tracking", cross_track_m=0.25, pos_error_m=0.5, rate_hz=49.5, missed_ticks=2,
     rejected_poses=3, waypoint_index=4, pose_age_s=0.02, progress=0.4, engaged=True,
+    mode=15, armed=True, vehicle_age_s=0.3, x_m=12.5, y_m=-3.25, speed_mps=0.75,
+    command_speed_mps=0.8,
 )
 
 
@@ -57,8 +59,65 @@ def test_every_architecture_name_is_published_with_its_value() -> None:
     assert link.values() == pytest.approx({
         "NT_STATE": 1.0, "NT_XTRACK": 0.25, "NT_POSERR": 0.5, "NT_RATE": 49.5,
         "NT_MISSED": 2.0, "NT_REJECT": 3.0, "NT_WP": 4.0, "NT_PAGE": 0.02, "NT_PROG": 0.4,
-        "NT_ENGAGED": 1.0,
+        "NT_MODE": 15.0, "NT_ARMED": 1.0, "NT_VAGE": 0.3, "NT_X": 12.5, "NT_Y": -3.25,
+        "NT_SPEED": 0.75, "NT_VCMD": 0.8, "NT_ENGAGED": 1.0,
     })
+
+
+def test_engaged_is_the_last_value_of_every_batch() -> None:
+    # `neurotrack status` counts an update when NT_ENGAGED (always sent) arrives.
+    link = RecordingLink()
+    Telemetry([link]).publish(TRACKING, now=0.0)
+    names = [m.name for m in link.messages if m.get_type() == "NAMED_VALUE_FLOAT"]
+    assert names[-1] == "NT_ENGAGED"
+    assert names == list(NAMES)
+
+
+def test_a_lost_vehicle_leaves_nothing_known_only_from_it() -> None:
+    values = dict(snapshot_values(TRACKING.without_vehicle()))
+    for name in ("NT_XTRACK", "NT_POSERR", "NT_WP", "NT_PROG", "NT_MODE", "NT_ARMED",
+                 "NT_X", "NT_Y", "NT_SPEED"):
+        assert math.isnan(values[name]), name
+    # what the daemon knows of itself stays: its loop, its counters, how long it has waited
+    assert values["NT_RATE"] == pytest.approx(49.5)
+    assert values["NT_VAGE"] == pytest.approx(0.3)
+    assert values["NT_MISSED"] == 2.0
+
+
+def _request(param1: float, target: tuple[int, int] = (1, 191)) -> Any:
+    return mavlink2.MAVLink_command_long_message(
+        *target, 512, 0, param1, 0, 0, 0, 0, 0, 0)
+
+
+def _from_gcs(msg: Any) -> Any:
+    """``msg`` as a daemon receives it from a ground station at 255/190."""
+    sender = mavlink2.MAVLink(None, 255, 190)
+    return mavlink2.MAVLink(None).parse_buffer(msg.pack(sender))[0]
+
+
+def test_a_request_for_statustext_repeats_the_state_and_its_reason_on_that_link_only() -> None:
+    asker, other = RecordingLink(), RecordingLink()
+    telemetry = Telemetry([asker, other])
+    telemetry.publish(dataclasses.replace(TRACKING, state="idle", reason="vehicle disarmed"),
+                      now=0.0)
+    asker.messages.clear()
+    other.messages.clear()
+    telemetry.handle(_from_gcs(_request(253)), asker)
+    acks = [m for m in asker.messages if m.get_type() == "COMMAND_ACK"]
+    assert [(a.command, a.result, a.target_system, a.target_component) for a in acks] == [
+        (512, 0, 255, 190)]
+    assert asker.texts() == ["neurotrack: idle (vehicle disarmed)"]
+    assert other.messages == []
+
+
+def test_requests_for_other_messages_or_other_components_are_left_alone() -> None:
+    link = RecordingLink()
+    telemetry = Telemetry([link])
+    telemetry.publish(TRACKING, now=0.0)
+    link.messages.clear()
+    telemetry.handle(_from_gcs(_request(0)), link)  # HEARTBEAT: not ours to answer
+    telemetry.handle(_from_gcs(_request(253, target=(1, 1))), link)  # for the autopilot
+    assert link.messages == []
 
 
 def test_unknown_quantities_go_out_as_nan_not_as_a_stale_number() -> None:
