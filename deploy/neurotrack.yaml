@@ -110,8 +110,10 @@ safety:
   vehicle_timeout_s: 3.0
 
 storage:
-  # Mission store (mission.json) and run logs (runs/run-<UTC>.csv).
-  state_dir: /var/lib/neurotrack
+  # Mission store (mission.json) and run logs (runs/run-<UTC>.csv). Left unset, it
+  # is $STATE_DIRECTORY, which systemd sets from the unit's StateDirectory=neurotrack
+  # (/var/lib/neurotrack), else $XDG_STATE_HOME/neurotrack (~/.local/state/neurotrack).
+  # state_dir: /var/lib/neurotrack
   # Write the per-tick run log (pose, reference, error, command, timing).
   run_log: true
   # debug | info | warning | error (key=value lines on stderr / the journal).

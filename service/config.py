@@ -40,9 +40,19 @@ def _opt(default: Any, *, gt: float | None = None, ge: float | None = None,
     return field(default=default, metadata={"gt": gt, "ge": ge, "le": le, "unit": unit})
 
 
-def default_state_dir() -> Path:
-    """Where missions and run logs go without --state-dir: $XDG_STATE_HOME/neurotrack."""
-    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+def default_state_dir(environ: Mapping[str, str] | None = None) -> Path:
+    """Where missions and run logs go without ``storage.state_dir`` or --state-dir.
+
+    Under systemd, the directory the unit's ``StateDirectory=neurotrack`` created
+    (``$STATE_DIRECTORY``: /var/lib/neurotrack, writable by the service user even
+    under ``ProtectSystem=strict``; the first one if several are listed); otherwise
+    ``$XDG_STATE_HOME/neurotrack`` (``~/.local/state/neurotrack``) for a user's shell.
+    """
+    env = os.environ if environ is None else environ
+    systemd = env.get("STATE_DIRECTORY", "").split(":")[0]
+    if systemd:
+        return Path(systemd)
+    base = env.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
     return Path(base) / "neurotrack"
 
 

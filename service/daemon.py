@@ -11,7 +11,7 @@
                       ├─ receive pump:  transport events -> ControlLoop.on_pose / on_vehicle
                       ├─ control loop:  fixed rate; ControlLoop.tick -> transport.send
                       │                 -> run log, telemetry, WATCHDOG=1, STATUS=
-                      ├─ mission poll:  MissionServer.poll at 10 Hz
+                      ├─ mission poll:  MissionServer.poll at MISSION_POLL_HZ (20 Hz)
                       └─ engage:        only with link.auto_engage (start-up, reboot, upload)
                stop set (SIGTERM/SIGINT): zero setpoints streamed, links closed, return 0
 

@@ -3,7 +3,7 @@
 Checked against ArduPilot's ``Rover/GCS_MAVLink_Rover.cpp``
 (``handle_set_position_target_local_ned``), ``Rover/mode_guided.cpp``,
 ``Rover/defines.h`` and ``libraries/GCS_MAVLink`` (STATUSTEXT chunking, signing);
-see ../shared/PROTOCOL_NOTES.md. Learned from, not copied: the behaviour is
+see docs/PROTOCOL_NOTES.md. Learned from, not copied: the behaviour is
 re-expressed here in the simulator's own terms (ENU inside, NED on the wire).
 """
 

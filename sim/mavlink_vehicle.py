@@ -1,7 +1,7 @@
 """An ArduPilot-Rover-like MAVLink 2 vehicle over the simulated plant.
 
 It behaves as ArduPilot Rover 4.x does towards a companion computer (see
-../shared/PROTOCOL_NOTES.md, checked against Rover/GCS_MAVLink_Rover.cpp and
+docs/PROTOCOL_NOTES.md, checked against Rover/GCS_MAVLink_Rover.cpp and
 Rover/mode_guided.cpp), and deliberately no kinder:
 
 * HEARTBEAT from (sysid 1, compid 1), MAV_TYPE_GROUND_ROVER, ARDUPILOTMEGA, the

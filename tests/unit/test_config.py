@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from neurotrack.service.cli import run as run_cli
-from neurotrack.service.config import SECTIONS, Config, load_config
+from neurotrack.service.config import SECTIONS, Config, default_state_dir, load_config
 from neurotrack.service.errors import ConfigError, TransportUnavailable
 from neurotrack.service.transports.registry import BACKENDS, load_backend, parse_link_url
 
@@ -132,8 +132,25 @@ def test_the_shipped_config_is_valid_and_documents_every_key() -> None:
     for section, cls in SECTIONS.items():
         assert f"\n{section}:\n" in text
         for f in dataclasses.fields(cls):
-            if f.name != "gains":
-                assert f"  {f.name}:" in text, f"{section}.{f.name} is not documented"
+            if f.name != "gains":  # a key left at its default is shown commented out
+                shown = f"  {f.name}:" in text or f"  # {f.name}:" in text
+                assert shown, f"{section}.{f.name} is not documented"
+
+
+def test_under_systemd_the_state_dir_is_the_units_state_directory(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # The shipped unit has StateDirectory=neurotrack; the shipped config leaves
+    # state_dir unset, so the daemon uses what systemd created for it.
+    monkeypatch.setenv("STATE_DIRECTORY", "/var/lib/neurotrack")
+    config = load_config(ROOT / "deploy" / "neurotrack.yaml")
+    assert config.storage.state_dir == Path("/var/lib/neurotrack")
+
+
+def test_outside_systemd_the_state_dir_is_under_xdg_state_home(tmp_path: Path) -> None:
+    assert default_state_dir({"XDG_STATE_HOME": str(tmp_path)}) == tmp_path / "neurotrack"
+    assert default_state_dir({}) == Path.home() / ".local" / "state" / "neurotrack"
+    assert default_state_dir({"STATE_DIRECTORY": "/var/lib/a:/var/lib/b",
+                              "XDG_STATE_HOME": str(tmp_path)}) == Path("/var/lib/a")
 
 
 # ------------------------------------------------------------- link URLs and backends

@@ -68,9 +68,12 @@ def test_unit_uses_the_state_and_config_paths_the_install_guide_sets_up() -> Non
     exec_start = _one("ExecStart").split()
     assert exec_start[1] == "run"
     assert exec_start[exec_start.index("--config") + 1] == "/etc/neurotrack/neurotrack.yaml"
-    assert exec_start[exec_start.index("--state-dir") + 1] == "/var/lib/neurotrack"
+    # The state directory has one home, StateDirectory=: systemd creates
+    # /var/lib/neurotrack and passes it as $STATE_DIRECTORY, the daemon's default.
+    assert "--state-dir" not in exec_start
     assert _one("StateDirectory") == "neurotrack"
     assert _one("ConfigurationDirectory") == "neurotrack"
     guide = INSTALL.read_text()
     assert _exec_path() in guide, "INSTALL.md must install the console script ExecStart runs"
     assert "/etc/neurotrack/neurotrack.yaml" in guide
+    assert "/var/lib/neurotrack" in guide
