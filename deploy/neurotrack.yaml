@@ -9,9 +9,10 @@
 # --speedup) override the matching keys. Units are in the key names.
 
 link:
-  # The autopilot link. A pymavlink URL: udpin:HOST:PORT, udpout:HOST:PORT,
-  # tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyACM0,57600 (or serial:/dev/ttyACM0:57600);
-  # or a CAN bus: can:INTERFACE:CHANNEL (can:socketcan:can0, can:virtual:ch0).
+  # The autopilot link (the grammar: docs/LINKS.md). A MAVLink URL: udpin:HOST:PORT,
+  # udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyACM0,57600 (or
+  # serial:/dev/ttyACM0:57600; 115200 baud if none is given); or a CAN bus:
+  # can:INTERFACE:CHANNEL (can:socketcan:can0, can:virtual:ch0).
   url: udpin:127.0.0.1:14550
   # A second MAVLink endpoint for ground-station tools and `neurotrack upload /
   # mission / status` (missions and telemetry). null disables it.

@@ -29,9 +29,9 @@ import yaml
 
 from neurotrack.canlayout import CanSignalNames
 from neurotrack.link.signing import SigningKeyError, read_signing_key
+from neurotrack.link.urls import LinkUrl, LinkUrlError, parse_link_url
 
 from .errors import ConfigError, ConfigProblem
-from .transports.registry import LinkUrl, parse_link_url
 
 
 def _opt(default: Any, *, gt: float | None = None, ge: float | None = None,
@@ -176,7 +176,9 @@ class Config:
     @property
     def gcs_link_url(self) -> LinkUrl | None:
         """The parsed GCS link URL, if one is configured."""
-        return None if self.link.gcs_url is None else parse_link_url(self.link.gcs_url)
+        if self.link.gcs_url is None:
+            return None
+        return parse_link_url(self.link.gcs_url, kinds=("mavlink",))
 
 
 SECTIONS: dict[str, type[Any]] = {
@@ -330,14 +332,11 @@ def _check_links(config: Config, problems: list[ConfigProblem]) -> list[LinkUrl]
     for key, url in (("link.url", config.link.url), ("link.gcs_url", config.link.gcs_url)):
         if url is None:
             continue
+        kinds = ("mavlink",) if key == "link.gcs_url" else ("mavlink", "can", "memory")
         try:
-            parsed = parse_link_url(url)
-        except ValueError as exc:
-            problems.append(ConfigProblem(key, str(exc)))
-            continue
-        if key == "link.gcs_url" and parsed.kind != "mavlink":
-            problems.append(ConfigProblem(key, f"must be a MAVLink URL, got {url!r}"))
-        urls.append(parsed)
+            urls.append(parse_link_url(url, kinds))
+        except LinkUrlError as exc:
+            problems.append(ConfigProblem(key, f"{exc.problem} (got {url!r})"))
     if len(urls) == 2 and urls[0].kind == "mavlink" and urls[0].pymavlink == urls[1].pymavlink:
         problems.append(ConfigProblem("link.gcs_url", (
             f"must differ from link.url ({config.link.url!r}): two links cannot share "
@@ -367,7 +366,7 @@ def _check_cross(config: Config, urls: list[LinkUrl], problems: list[ConfigProbl
             if not (url.is_loopback or netns_ok):
                 problems.append(ConfigProblem("loop.speedup", (
                     "accelerated time is for SITL only: every link must be loopback or "
-                    f"virtual, but {url.pymavlink or url.scheme + ':' + url.channel!r} is not")))
+                    f"virtual, but {str(url)!r} is not")))
 
 
 def _read_signing_key(path: Path | None, problems: list[ConfigProblem]) -> bytes | None:

@@ -15,10 +15,6 @@ from typing import Any
 
 from neurotrack.geometry import wrap_angle
 
-from .plant import ROVER_MODES
-
-MODE_NAMES = {number: name for name, number in ROVER_MODES.items()}
-GUIDED = "GUIDED"
 ACC_IGNORE_TEXT = "Ignoring SET_POSITION_TARGET_LOCAL_NED; set ACC_IGNORE in mask"
 ARM_REFUSED_TEXT = "Arm: AHRS: not using configured AHRS type"
 FORCE_ARM_MAGIC = 21196

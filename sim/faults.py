@@ -42,6 +42,8 @@ from typing import Any
 
 import yaml
 
+from neurotrack.link.ardupilot import SELECTABLE_MODES
+
 
 class FaultFileError(ValueError):
     """A fault file that cannot be used; the message names what is wrong and where."""
@@ -237,11 +239,9 @@ def _parse_entry(entry: object, where: str) -> Fault:
 
 
 def _mode(value: object, where: str) -> str:
-    from .plant import ROVER_MODES
-
     name = str(value).upper()
-    if name not in ROVER_MODES or name == "INITIALISING":
-        valid = ", ".join(m for m in ROVER_MODES if m != "INITIALISING")
+    if name not in SELECTABLE_MODES:
+        valid = ", ".join(SELECTABLE_MODES)
         raise FaultFileError(f"{where}: unknown mode {value!r}; valid modes: {valid}")
     return name
 

@@ -44,18 +44,25 @@ from neurotrack.frames import (
 )
 from neurotrack.geodesy import check_latlon, enu_to_latlon
 from neurotrack.geometry import Command, wrap_angle
+from neurotrack.link.ardupilot import (
+    AUTOPILOT_COMPONENT,
+    AUTOPILOT_SYSTEM,
+    GUIDED,
+    MODE_NAMES,
+    MODE_NUMBERS,
+    SELECTABLE_MODES,
+)
 from neurotrack.link.clock import Clock
+from neurotrack.link.urls import parse_link_url
 
 from .ardupilot_rules import (
     ARM_REFUSED_TEXT,
     FORCE_ARM_MAGIC,
-    GUIDED,
-    MODE_NAMES,
     GuidedTarget,
     interpret_setpoint,
     statustext_chunks,
 )
-from .plant import ROVER_MODES, Plant
+from .plant import Plant
 from .text_echo import TextEcho
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -79,7 +86,8 @@ class VehicleConfig:
     """The vehicle's identity, link and ArduPilot-like parameters.
 
     Attributes:
-        url: pymavlink connection string (``udpout:``, ``udpin:``, ``tcp:``, ``tcpin:``).
+        url: the MAVLink link URL (:mod:`neurotrack.link.urls`: ``udpout:``, ``udpin:``,
+            ``tcp:``, ``tcpin:`` or a serial device, e.g. a pseudo-terminal).
         sysid, compid: our MAVLink identity.
         home_lat_deg, home_lon_deg, home_alt_m: home = EKF origin of the local frame.
         wp_speed_mps: WP_SPEED, the clamp on setpoint speed [m/s].
@@ -97,8 +105,8 @@ class VehicleConfig:
     """
 
     url: str = "udpout:127.0.0.1:14550"
-    sysid: int = 1
-    compid: int = 1
+    sysid: int = AUTOPILOT_SYSTEM
+    compid: int = AUTOPILOT_COMPONENT
     home_lat_deg: float = -35.363262
     home_lon_deg: float = 149.165237
     home_alt_m: float = 584.0
@@ -113,6 +121,7 @@ class VehicleConfig:
     signing_key: bytes | None = None
 
     def __post_init__(self) -> None:
+        parse_link_url(self.url, kinds=("mavlink",))
         check_latlon(self.home_lat_deg, self.home_lon_deg)
         for name in ("wp_speed_mps", "guided_timeout_s", "default_rate_hz", "max_rate_hz",
                      "heading_p"):
@@ -151,7 +160,8 @@ class MavlinkVehicle:
         self.clock = clock
         try:
             self.conn: Any = mavutil.mavlink_connection(
-                config.url, source_system=config.sysid, source_component=config.compid,
+                parse_link_url(config.url).pymavlink, source_system=config.sysid,
+                source_component=config.compid,
                 autoreconnect=True,
             )
         except (OSError, ValueError) as exc:
@@ -372,7 +382,7 @@ class MavlinkVehicle:
         state = mavlink.MAV_STATE_ACTIVE if self.plant.armed else mavlink.MAV_STATE_STANDBY
         return mav.heartbeat_encode(
             mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base,
-            ROVER_MODES[mode], state,
+            MODE_NUMBERS[mode], state,
         )
 
     def _origin_known(self, now: float) -> bool:
@@ -506,7 +516,7 @@ class MavlinkVehicle:
         if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return int(mavlink.MAV_RESULT_UNSUPPORTED)
         name = MODE_NAMES.get(custom_mode)
-        if name is None or name == "INITIALISING":
+        if name not in SELECTABLE_MODES:  # unknown, INITIALISING or LEARNING (gone from Rover)
             self.send_text(f"Invalid mode {custom_mode}", mavlink.MAV_SEVERITY_WARNING)
             return int(mavlink.MAV_RESULT_FAILED)
         self.plant.set_mode(name)

@@ -38,16 +38,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from neurotrack.geometry import STOP, Command, Pose, wrap_angle
+from neurotrack.link.ardupilot import VEHICLE_MODES
 from neurotrack.rover import RoverLimits, RoverParams, RoverState, step_rover
 
 from .faults import Fault, FaultSchedule
-
-# ArduPilot Rover custom modes (Rover/mode.h), name -> HEARTBEAT.custom_mode.
-ROVER_MODES: dict[str, int] = {
-    "MANUAL": 0, "ACRO": 1, "STEERING": 3, "HOLD": 4, "LOITER": 5, "FOLLOW": 6,
-    "SIMPLE": 7, "DOCK": 8, "CIRCLE": 9, "AUTO": 10, "RTL": 11, "SMART_RTL": 12,
-    "GUIDED": 15, "INITIALISING": 16,
-}  # fmt: skip
 
 _NOISE_BLOCK = 4096
 HISTORY_S = 2.0  # how far back measure() can look beyond the sensor latency [s]
@@ -253,7 +247,7 @@ class Plant:
 
     @property
     def mode(self) -> str:
-        """Current mode name (a key of :data:`ROVER_MODES`)."""
+        """Current mode name (one of ``neurotrack.link.ardupilot.VEHICLE_MODES``)."""
         return self._mode
 
     @property
@@ -420,5 +414,5 @@ class Plant:
 
 
 def _check_mode(mode: str) -> None:
-    if mode not in ROVER_MODES:
-        raise ValueError(f"unknown mode {mode!r}; valid modes: {', '.join(ROVER_MODES)}")
+    if mode not in VEHICLE_MODES:
+        raise ValueError(f"unknown mode {mode!r}; valid modes: {', '.join(VEHICLE_MODES)}")

@@ -11,22 +11,22 @@ from __future__ import annotations
 import argparse
 import asyncio
 import importlib.resources
-import ipaddress
 import logging
 import math
 import signal
-import socket
 import sys
 from pathlib import Path
 
 from neurotrack.geodesy import check_latlon
 from neurotrack.geometry import Pose
+from neurotrack.link.ardupilot import SELECTABLE_MODES
 from neurotrack.link.signing import read_signing_key
+from neurotrack.link.urls import LinkUrlError, parse_link_url
 from neurotrack.rover import RoverLimits, RoverParams
 
 from .faults import FaultFileError, FaultSchedule
 from .mavlink_vehicle import VehicleConfig
-from .plant import ROVER_MODES, PlantConfig, SensorModel
+from .plant import PlantConfig, SensorModel
 from .runner import CanOptions, SimOptions, Simulator
 
 DEFAULT_MAVLINK = "udpout:127.0.0.1:14550"
@@ -88,8 +88,8 @@ def _lag(text: str) -> float | None:
 
 def _mode(text: str) -> str:
     name = text.upper()
-    if name not in ROVER_MODES or name == "INITIALISING":
-        valid = ", ".join(m for m in ROVER_MODES if m != "INITIALISING")
+    if name not in SELECTABLE_MODES:
+        valid = ", ".join(SELECTABLE_MODES)
         raise argparse.ArgumentTypeError(f"unknown mode {text!r}; valid: {valid}")
     return name
 
@@ -103,7 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     link = p.add_argument_group("links")
     link.add_argument("--mavlink", default=DEFAULT_MAVLINK, metavar="URL",
-                      help=f"pymavlink connection string, or 'none' (default {DEFAULT_MAVLINK})")
+                      help=f"MAVLink link URL (docs/LINKS.md), or 'none' (default "
+                      f"{DEFAULT_MAVLINK})")
     link.add_argument("--can-interface", metavar="I", help="python-can interface (e.g. socketcan)")
     link.add_argument("--can-channel", metavar="C", help="python-can channel (e.g. vcan0)")
     link.add_argument("--dbc", type=Path, default=DEFAULT_DBC, metavar="F",
@@ -157,47 +158,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-_NET_SCHEMES = ("udpin", "udpout", "udp", "tcp", "tcpin")
-_URL_HELP = (
-    "udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or /dev/DEVICE[,BAUD]"
-)
-
-
-def check_mavlink_url(url: str) -> None:
-    """Raise ValueError naming the problem unless ``url`` is a connection string we serve."""
-    if url.startswith("/"):
-        return
-    parts = url.split(":")
-    if parts[0] not in _NET_SCHEMES:
-        raise ValueError(f"--mavlink {url!r}: unknown scheme {parts[0]!r}; use {_URL_HELP}")
-    if len(parts) != 3 or not parts[1] or not parts[2].isdigit() or int(parts[2]) > 65535:
-        raise ValueError(f"--mavlink {url!r}: expected {parts[0]}:HOST:PORT")
-
-
-def _is_loopback_url(url: str) -> bool:
-    parts = url.split(":")
-    if len(parts) != 3 or parts[0] not in _NET_SCHEMES:
-        return False
-    try:
-        return ipaddress.ip_address(socket.gethostbyname(parts[1])).is_loopback
-    except (OSError, ValueError):
-        return False
-
-
 def options_from_args(args: argparse.Namespace) -> SimOptions:
     """Turn parsed flags into :class:`SimOptions`.
 
     Raises:
         ValueError: a combination or value the parts refuse, naming the flag.
     """
-    mavlink_url = None if args.mavlink.lower() == "none" else args.mavlink
-    if mavlink_url is not None:
-        check_mavlink_url(mavlink_url)
+    mavlink_url = None
+    if args.mavlink.lower() != "none":
+        try:
+            mavlink_url = parse_link_url(args.mavlink, kinds=("mavlink",))
+        except LinkUrlError as exc:
+            raise ValueError(f"--mavlink {args.mavlink!r}: {exc.problem}") from None
     if (args.can_interface is None) != (args.can_channel is None):
         raise ValueError("--can-interface and --can-channel go together")
     if args.speedup != 1.0:
-        if mavlink_url is not None and not _is_loopback_url(mavlink_url):
-            raise ValueError(f"--speedup needs a loopback MAVLink link, not {mavlink_url!r}")
+        if mavlink_url is not None and not mavlink_url.is_loopback:
+            raise ValueError(f"--speedup needs a loopback MAVLink link, not {args.mavlink!r}")
         if args.can_interface is not None and args.can_interface not in _LOOPBACK_CAN:
             raise ValueError(f"--speedup needs a virtual CAN bus, not {args.can_interface!r}")
     if not 0.0 <= args.loss <= 1.0:
@@ -212,7 +189,7 @@ def options_from_args(args: argparse.Namespace) -> SimOptions:
     if mavlink_url is not None:
         key = read_signing_key(args.signing_key) if args.signing_key is not None else None
         vehicle = VehicleConfig(
-            url=mavlink_url, sysid=args.sysid, home_lat_deg=args.home[0],
+            url=mavlink_url.pymavlink, sysid=args.sysid, home_lat_deg=args.home[0],
             home_lon_deg=args.home[1], wp_speed_mps=args.wp_speed, arm_delay_s=args.arm_delay,
             origin_delay_s=args.origin_delay, mode_reset_s=args.mode_reset, signing_key=key,
         )

@@ -9,6 +9,10 @@ drift into two copies that disagree:
   clock of the unit tests.
 * :mod:`.signing`: the MAVLink 2 signing-key file rule (64 hex digits or exactly
   32 raw bytes, files capped at 1 KB).
+* :mod:`.urls`: the one link-URL grammar (``udpin:``, ``udpout:``, ``tcp:``, ``tcpin:``,
+  serial devices, ``can:``, ``memory:``; docs/LINKS.md), parsed once into a ``LinkUrl``.
+* :mod:`.ardupilot`: ArduPilot Rover's facts: identities, the mode table (pymavlink's),
+  GUIDED, the setpoint frame and type mask, and the stream-rate rule.
 
 Rules (``tests/unit/test_layering.py``): this package may do I/O (key files,
 clocks) and import pymavlink, python-can and cantools; it never imports

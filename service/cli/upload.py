@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from neurotrack.link.signing import SigningKeyError, read_signing_key
+from neurotrack.link.urls import LinkUrlError, parse_link_url
 
 from ..mission.client import (
     ClearTransfer,
@@ -72,7 +73,8 @@ def main(command: str, argv: list[str]) -> int:
 
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--to", default=DEFAULT_TO, metavar="URL",
-                        help=f"the daemon's MAVLink endpoint (default {DEFAULT_TO})")
+                        help=f"the daemon's MAVLink endpoint, a link URL (docs/LINKS.md; "
+                        f"default {DEFAULT_TO})")
     parser.add_argument("--signing-key", type=Path, metavar="FILE",
                         help="MAVLink 2 signing key: 64 hex characters or 32 raw bytes")
     parser.add_argument("--target", default="1/191", metavar="SYS/COMP",
@@ -226,9 +228,13 @@ class _Connection:
         from pymavlink import mavutil
 
         try:
+            url = parse_link_url(args.to, kinds=("mavlink",))
+        except LinkUrlError as exc:
+            raise UsageError(f"--to {args.to!r}: {exc.problem}") from None
+        try:
             self.conn: Any = mavutil.mavlink_connection(
-                args.to, source_system=CLIENT_IDS[0], source_component=CLIENT_IDS[1])
-        except Exception as exc:  # pymavlink raises bare Exceptions for bad URLs
+                url.pymavlink, source_system=CLIENT_IDS[0], source_component=CLIENT_IDS[1])
+        except Exception as exc:  # pymavlink raises bare Exceptions (a port it cannot open)
             raise UsageError(f"cannot open --to {args.to!r}: {exc}") from exc
         if key is not None:
             self.conn.setup_signing(key, sign_outgoing=True)

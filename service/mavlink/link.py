@@ -2,7 +2,8 @@
 
 A :class:`MavlinkLink` owns one endpoint spelled as pymavlink spells it
 (``udpin:HOST:PORT``, ``udpout:HOST:PORT``, ``tcp:HOST:PORT``, ``tcpin:HOST:PORT``,
-``/dev/ttyACM0,57600`` or ``serial:/dev/ttyACM0:57600``). Bytes come in through
+``/dev/ttyACM0,57600`` or ``serial:/dev/ttyACM0:57600``; the grammar is
+:mod:`neurotrack.link.urls`, docs/LINKS.md). Bytes come in through
 asyncio (datagram/stream protocols; ``loop.add_reader`` on the serial fd), are
 parsed by pymavlink's MAVLink 2 parser and handed, on the event loop, to every
 registered handler. Nothing here blocks the loop and nothing here reads a socket
@@ -33,13 +34,14 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from neurotrack.link.ardupilot import COMPANION_COMPONENT
+from neurotrack.link.urls import LinkUrl, parse_link_url
+
 from ..transports.base import TransportError
-from .url import LinkAddress, parse_link_url
 from .wire import Wire, make_wire
 
 __all__ = [
     "UNSIGNED_ALLOWED_IDS",
-    "LinkAddress",
     "MavMessage",
     "MavlinkLink",
     "MavlinkLinkError",
@@ -77,7 +79,7 @@ class MavlinkLink:
     """An asyncio MAVLink 2 endpoint with optional signing.
 
     Args:
-        url: the endpoint, as pymavlink spells it (see module docstring).
+        url: the endpoint: a MAVLink link URL, or one already parsed.
         name: a short name for logs and status ("autopilot", "gcs").
         source_system: our MAVLink system id.
         source_component: our MAVLink component id (191 = onboard computer).
@@ -87,24 +89,30 @@ class MavlinkLink:
         mav_type: the MAV_TYPE our heartbeat announces.
 
     Raises:
-        ValueError: the URL cannot be parsed or the key is not 32 bytes.
+        LinkUrlError: the URL is not a MAVLink URL of neurotrack.link.urls' grammar.
+        ValueError: the key is not 32 bytes.
     """
 
     def __init__(
         self,
-        url: str,
+        url: str | LinkUrl,
         *,
         name: str,
         source_system: int = 1,
-        source_component: int = 191,
+        source_component: int = COMPANION_COMPONENT,
         signing_key: bytes | None = None,
         clock: Callable[[], float] = time.monotonic,
         heartbeat_rate_hz: float = 1.0,
         mav_type: int = mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
     ) -> None:
-        self.url = url
         self.name = name
-        self.address: LinkAddress = parse_link_url(url)
+        if isinstance(url, LinkUrl):
+            if url.kind != "mavlink":
+                raise ValueError(f"link {name!r}: {url} is not a MAVLink URL")
+            self.address = url
+        else:
+            self.address = parse_link_url(url, kinds=("mavlink",))
+        self.url = str(self.address) if isinstance(url, LinkUrl) else url
         if signing_key is not None and len(signing_key) != SIGNING_KEY_LEN:
             raise ValueError(
                 f"link {name!r}: signing key must be {SIGNING_KEY_LEN} bytes, "

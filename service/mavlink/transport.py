@@ -41,6 +41,18 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from neurotrack.frames import pose_from_ned, yaw_rate_enu_to_ned
 from neurotrack.geometry import Command
+from neurotrack.link.ardupilot import (
+    ARMED_FLAG,
+    AUTOPILOT_COMPONENT,
+    AUTOPILOT_SYSTEM,
+    COMPANION_COMPONENT,
+    GUIDED_MODE,
+    SETPOINT_FRAME,
+    VELOCITY_YAW_RATE_MASK,
+    interval_us_for,
+    mode_name,
+)
+from neurotrack.link.urls import LinkUrl
 
 from ..transports.base import (
     GlobalOrigin,
@@ -58,15 +70,6 @@ from .streams import StreamRateMonitor
 
 log = logging.getLogger(__name__)
 
-ROVER_MODES = {
-    0: "MANUAL", 1: "ACRO", 3: "STEERING", 4: "HOLD", 5: "LOITER", 6: "FOLLOW", 7: "SIMPLE",
-    8: "DOCK", 9: "CIRCLE", 10: "AUTO", 11: "RTL", 12: "SMART_RTL", 15: "GUIDED",
-    16: "INITIALISING",
-}
-GUIDED_MODE = 15
-ARMED_FLAG = 128  # MAV_MODE_FLAG_SAFETY_ARMED
-BODY_NED = 8  # MAV_FRAME_BODY_NED
-VELOCITY_YAW_RATE_MASK = 1511  # 0x05E7: ignore position, vz, acceleration, yaw
 POSE_STREAMS = (mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink2.MAVLINK_MSG_ID_ATTITUDE)
 _CLOSED = object()
 
@@ -80,7 +83,7 @@ class MavlinkTransportOptions:
     """How to talk to the autopilot.
 
     Attributes:
-        url: the autopilot link, as pymavlink spells it.
+        url: the autopilot link: a MAVLink link URL, or one already parsed (config).
         autopilot_system: the autopilot's sysid; poses from anyone else are rejected.
         autopilot_component: the autopilot's compid.
         stream_rate_hz: the LOCAL_POSITION_NED / ATTITUDE rate to request [Hz].
@@ -103,15 +106,15 @@ class MavlinkTransportOptions:
         queue_size: events kept for recv(); the oldest is dropped when full.
     """
 
-    url: str
-    autopilot_system: int = 1
-    autopilot_component: int = 1
+    url: str | LinkUrl
+    autopilot_system: int = AUTOPILOT_SYSTEM
+    autopilot_component: int = AUTOPILOT_COMPONENT
     stream_rate_hz: float = 50.0
     auto_engage: bool = False
     signing_key: bytes | None = None
     clock: Callable[[], float] = time.monotonic
     source_system: int = 1
-    source_component: int = 191
+    source_component: int = COMPANION_COMPONENT
     open_timeout_s: float | None = None
     min_rate_fraction: float = 0.5
     rerequest_interval_s: float = 2.0
@@ -221,7 +224,7 @@ class MavlinkTransport(Transport):
         """The SET_POSITION_TARGET_LOCAL_NED for a command (BODY_NED, mask 1511)."""
         boot_ms = int((self._clock() - self._t0_s) * 1000.0) & 0xFFFFFFFF
         return self.link.mav.set_position_target_local_ned_encode(
-            boot_ms, *self._autopilot, BODY_NED, VELOCITY_YAW_RATE_MASK,
+            boot_ms, *self._autopilot, SETPOINT_FRAME, VELOCITY_YAW_RATE_MASK,
             0.0, 0.0, 0.0,  # position (ignored)
             float(cmd.v), 0.0, 0.0,  # vx forward [m/s], vy = 0, vz (ignored)
             0.0, 0.0, 0.0,  # acceleration (ignored; ArduPilot drops the message otherwise)
@@ -312,7 +315,7 @@ class MavlinkTransport(Transport):
             await asyncio.sleep(0.05)
 
     def _request_interval(self, msg_id: int) -> None:
-        interval_us = 1e6 / self.options.stream_rate_hz
+        interval_us = float(interval_us_for(self.options.stream_rate_hz))
         self.counters.bump("stream_requests")
         self._command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), interval_us)
 
@@ -349,7 +352,7 @@ class MavlinkTransport(Transport):
         self._status = VehicleStatus(
             guided=mode == GUIDED_MODE,
             armed=bool(msg.base_mode & ARMED_FLAG),
-            mode_name=ROVER_MODES.get(mode, f"MODE_{mode}"),
+            mode_name=mode_name(mode),
             stamp_s=now,
             custom_mode=mode,
         )

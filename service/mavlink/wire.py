@@ -20,7 +20,7 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
-from .url import LinkAddress
+from neurotrack.link.urls import LinkUrl
 
 log = logging.getLogger(__name__)
 
@@ -34,7 +34,7 @@ TCP_RECONNECT_S = 1.0  # delay between TCP connection attempts [s]
 class Wire(abc.ABC):
     """A byte pipe for one MAVLink link."""
 
-    def __init__(self, address: LinkAddress, on_bytes: BytesCallback, counters: Counter[str]):
+    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]):
         self.address = address
         self._on_bytes = on_bytes
         self._counters = counters
@@ -61,7 +61,7 @@ class Wire(abc.ABC):
         self._counters[f"send_dropped_{reason}"] += 1
 
 
-def make_wire(address: LinkAddress, on_bytes: BytesCallback, counters: Counter[str]) -> Wire:
+def make_wire(address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]) -> Wire:
     """The wire for a parsed address."""
     if address.scheme in {"udpin", "udpout"}:
         return UdpWire(address, on_bytes, counters)
@@ -92,7 +92,7 @@ class _Datagrams(asyncio.DatagramProtocol):
 class UdpWire(Wire):
     """udpin (listen; reply to every peer heard) or udpout (send to one address)."""
 
-    def __init__(self, address: LinkAddress, on_bytes: BytesCallback, counters: Counter[str]):
+    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]):
         super().__init__(address, on_bytes, counters)
         self._transport: asyncio.DatagramTransport | None = None
         self._protocol: _Datagrams | None = None
@@ -194,7 +194,7 @@ def _stream_write(stream: _Stream, frame: bytes, wire: Wire) -> None:
 class TcpClientWire(Wire):
     """tcp:HOST:PORT, reconnecting every ``TCP_RECONNECT_S`` while the link is open."""
 
-    def __init__(self, address: LinkAddress, on_bytes: BytesCallback, counters: Counter[str]):
+    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]):
         super().__init__(address, on_bytes, counters)
         self._stream: _Stream | None = None
         self._task: asyncio.Task[None] | None = None
@@ -243,7 +243,7 @@ class TcpClientWire(Wire):
 class TcpServerWire(Wire):
     """tcpin:HOST:PORT: accepts any number of clients and writes to all of them."""
 
-    def __init__(self, address: LinkAddress, on_bytes: BytesCallback, counters: Counter[str]):
+    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]):
         super().__init__(address, on_bytes, counters)
         self._server: asyncio.Server | None = None
         self._clients: list[_Stream] = []
@@ -284,7 +284,7 @@ class TcpServerWire(Wire):
 class SerialWire(Wire):
     """A serial port read through ``loop.add_reader`` on its file descriptor."""
 
-    def __init__(self, address: LinkAddress, on_bytes: BytesCallback, counters: Counter[str]):
+    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]):
         super().__init__(address, on_bytes, counters)
         self._port: Any = None
         self._fd: int | None = None

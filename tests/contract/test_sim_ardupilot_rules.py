@@ -552,7 +552,7 @@ async def test_the_vehicle_serves_listening_connection_strings_like_an_autopilot
     sim_scheme: str, companion_scheme: str, kind: int
 ) -> None:
     port = _free_port(kind)
-    options = _options(0)
+    options = _options(port)  # its udpout URL is replaced below
     vehicle = dataclasses.replace(options.vehicle, url=f"{sim_scheme}:127.0.0.1:{port}")
     sim = Simulator(dataclasses.replace(options, vehicle=vehicle), ScaledClock(SPEEDUP))
     stop = asyncio.Event()

@@ -173,4 +173,4 @@ async def test_status_refuses_a_malformed_key_file(tmp_path: Path) -> None:
     key_file.write_text("abc")
     rc, _, err = await status("--to", "udpout:127.0.0.1:9", "--signing-key", str(key_file))
     assert rc == 2
-    assert f"{key_file}: signing key must be 32 bytes" in err
+    assert f"{key_file}: holds 3 hex digits; a signing key is 64 hex digits" in err

@@ -6,14 +6,13 @@ tests/contract/test_config_startup.py; the real process in tests/sitl/test_confi
 from __future__ import annotations
 
 import dataclasses
-import re
 from pathlib import Path
 
 import pytest
 from neurotrack.service.cli import run as run_cli
 from neurotrack.service.config import SECTIONS, Config, default_state_dir, load_config
 from neurotrack.service.errors import ConfigError, TransportUnavailable
-from neurotrack.service.transports.registry import BACKENDS, load_backend, parse_link_url
+from neurotrack.service.transports.registry import BACKENDS, load_backend
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -156,34 +155,30 @@ def test_outside_systemd_the_state_dir_is_under_xdg_state_home(tmp_path: Path) -
 # ------------------------------------------------------------- link URLs and backends
 
 
-@pytest.mark.parametrize(("url", "kind", "pymavlink"), [
-    ("udpin:127.0.0.1:14550", "mavlink", "udpin:127.0.0.1:14550"),
-    ("udpout:10.0.0.2:14550", "mavlink", "udpout:10.0.0.2:14550"),
-    ("tcp:localhost:5760", "mavlink", "tcp:localhost:5760"),
-    ("/dev/ttyACM0,57600", "mavlink", "/dev/ttyACM0,57600"),
-    ("serial:/dev/ttyAMA0:921600", "mavlink", "/dev/ttyAMA0,921600"),
-    ("can:socketcan:can0", "can", ""),
-    ("can:udp_multicast:239.0.0.1", "can", ""),
-    ("memory:bench", "memory", ""),
-])
-def test_link_urls_are_parsed_once_into_their_parts(url: str, kind: str, pymavlink: str) -> None:
-    parsed = parse_link_url(url)
-    assert parsed.kind == kind
-    assert parsed.pymavlink == pymavlink
+def test_a_serial_link_without_a_baud_rate_opens_at_115200_as_documented() -> None:
+    # The old registry gave `--link /dev/ttyUSB0` 57600 (docs/MAVLINK.md promised 115200).
+    config = load_config(None, {"link.url": "/dev/ttyUSB0"})
+    assert config.link_url.baud == 115200
+    assert config.link_url.pymavlink == "/dev/ttyUSB0,115200"
 
 
-def test_can_urls_keep_the_channel_whole() -> None:
-    parsed = parse_link_url("can:udp_multicast:239.0.0.1")
-    assert (parsed.interface, parsed.channel) == ("udp_multicast", "239.0.0.1")
-    assert not parsed.is_loopback
-    assert parse_link_url("can:virtual:ch0").is_loopback
+def test_a_bad_link_url_is_reported_under_its_key_with_the_mistake_and_the_value() -> None:
+    with pytest.raises(ConfigError) as info:
+        load_config(None, {"link.url": "/dev/ttyAMA0:921600"})
+    assert info.value.keys == ("link.url",)
+    assert ("link.url: the baud rate goes after a comma: /dev/ttyAMA0,921600 "
+            "(or serial:/dev/ttyAMA0:921600) (got '/dev/ttyAMA0:921600')") in str(info.value)
 
 
-@pytest.mark.parametrize("url", ["udpin:127.0.0.1", "udpin::14550", "tcp:host:http",
-                                 "serial:/dev/ttyACM0:fast", "can:socketcan", "memory:", "x"])
-def test_malformed_link_urls_are_refused_naming_the_url(url: str) -> None:
-    with pytest.raises(ValueError, match=re.escape(repr(url))):
-        parse_link_url(url)
+def test_the_gcs_link_must_be_mavlink() -> None:
+    with pytest.raises(ConfigError, match=r"link.gcs_url: must be a MAVLink URL .* got a can URL"):
+        load_config(None, {"link.gcs_url": "can:virtual:ch0"})
+
+
+def test_speedup_accepts_a_loopback_url_written_with_slashes() -> None:
+    # udpin://127.0.0.1:... once parsed to host "//127.0.0.1", which was not loopback.
+    config = load_config(None, {"link.url": "udpin://127.0.0.1:14550", "loop.speedup": 10})
+    assert config.link_url.host == "127.0.0.1"
 
 
 def test_an_unknown_backend_name_lists_the_valid_ones() -> None:

@@ -296,3 +296,27 @@ def test_cli_refuses_bad_timeouts_and_targets_before_any_io(
     assert "out of range" in capsys.readouterr().err
     assert upload_cli.main("mission", ["download", "--retries", "-1"]) == 2
     assert "--retries must be >= 0" in capsys.readouterr().err
+
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "square_local.yaml"
+
+
+def test_a_to_url_without_a_scheme_exits_2_with_the_right_spelling(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from neurotrack.service.cli.upload import main
+
+    status = main("upload", [str(EXAMPLE), "--to", "127.0.0.1:14560"])
+    assert status == 2
+    err = capsys.readouterr().err
+    assert "--to '127.0.0.1:14560': has no scheme; did you mean udpout:127.0.0.1:14560" in err
+
+
+def test_a_signing_key_that_is_not_a_key_exits_2_naming_the_file(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from neurotrack.service.cli.upload import main
+
+    key = tmp_path / "short.key"
+    key.write_text("abcd\n")
+    status = main("upload", [str(EXAMPLE), "--signing-key", str(key)])
+    assert status == 2
+    assert f"{key}: holds 4 hex digits" in capsys.readouterr().err
