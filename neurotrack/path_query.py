@@ -2,7 +2,9 @@
 
 A uniform grid of 2 m cells answers whole-path queries in about constant time
 near the path (a point more than ~20 m from it falls back to checking every
-chord); windowed queries around a hint scan blocks of chords, skipping those
+chord); chords longer than a cell (the middles of long straights) are not in the
+grid but checked on every whole-path query, so a 14 km straight costs one entry,
+not 7000 cells; windowed queries around a hint scan blocks of chords, skipping those
 whose bounding box cannot hold anything nearer.
 """
 
@@ -19,10 +21,12 @@ FloatArray = NDArray[np.float64]
 class ChordIndex:
     """Nearest chord of the node polyline: a uniform grid of cells for whole-path queries.
 
-    Each chord (node k to k + 1, at most 0.5 m long) is listed in the cells its
-    bounding box touches. A query searches square rings of cells outward until
-    no unsearched cell can hold anything nearer; beyond ``_MAX_RINGS`` (a point
-    far from the path) it falls back to checking every chord.
+    Each chord (node k to k + 1) up to a cell long is listed in the cells its
+    bounding box touches (at most 2 x 2); a longer one (straight, so its nearest
+    point is exact) is kept apart and checked on every whole-path query. A query
+    searches square rings of cells outward until no unsearched cell can hold
+    anything nearer; beyond ``_MAX_RINGS`` (a point far from the path) it falls
+    back to checking every chord.
     """
 
     _CELL_M = 2.0
@@ -54,7 +58,10 @@ class ChordIndex:
         ix1 = np.floor(np.maximum(xs[:-1], xs[1:]) / self._CELL_M).astype(np.int64)
         iy0 = np.floor(np.minimum(ys[:-1], ys[1:]) / self._CELL_M).astype(np.int64)
         iy1 = np.floor(np.maximum(ys[:-1], ys[1:]) / self._CELL_M).astype(np.int64)
-        chord = np.arange(len(self.ax))
+        short = self.len2 <= self._CELL_M * self._CELL_M
+        self._long = np.flatnonzero(~short)
+        chord = np.flatnonzero(short)
+        ix0, ix1, iy0, iy1 = ix0[short], ix1[short], iy0[short], iy1[short]
         keys = np.concatenate([self._key(ix, iy) for ix in (ix0, ix1) for iy in (iy0, iy1)])
         chords = np.tile(chord, 4)
         order = np.lexsort((chords, keys))
@@ -114,7 +121,7 @@ class ChordIndex:
     def nearest_anywhere(self, x: float, y: float) -> tuple[int, float]:
         """Nearest chord of the whole polyline."""
         cx, cy = math.floor(x / self._CELL_M), math.floor(y / self._CELL_M)
-        best: tuple[int, float, float] | None = None
+        best = self._best(x, y, self._long) if self._long.size else None
         for ring in range(self._MAX_RINGS):
             if best is not None and (ring - 1) * self._CELL_M > math.sqrt(best[2]):
                 return best[0], best[1]

@@ -77,8 +77,19 @@ class PathLimits:
 
 
 
-def node_grid(pieces: FloatArray, ramp_nodes_m: FloatArray) -> FloatArray:
-    """Arc-length nodes [m]: every piece boundary, cells fine on curves, plus ramp nodes."""
+def _combs(starts: FloatArray, counts: NDArray[np.int64], step: FloatArray) -> FloatArray:
+    """``starts[i] + step[i] * j`` for j = 0 .. counts[i], every i, concatenated."""
+    rep = np.repeat(np.arange(len(starts)), counts + 1)
+    first = np.repeat(np.cumsum(counts + 1) - (counts + 1), counts + 1)
+    j = np.arange(rep.size) - first
+    combs: FloatArray = starts[rep] + step[rep] * j
+    return combs
+
+
+def _cell_counts(pieces: FloatArray, fine_m: float, fine_until_m: float) -> tuple[
+        NDArray[np.int64], NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64]]:
+    """Per piece: uniform cells, whether it is a long straight, and a long straight's
+    fine cells at its start and its end (see :func:`node_grid`)."""
     s0, length, k0, c = pieces[:, 0], pieces[:, 1], pieces[:, 5], pieces[:, 6]
     turn = np.abs(k0 * length + 0.5 * c * length * length)
     straight = (k0 == 0.0) & (c == 0.0)
@@ -88,10 +99,42 @@ def node_grid(pieces: FloatArray, ramp_nodes_m: FloatArray) -> FloatArray:
         np.ceil(np.maximum(length / _CURVED_CELL_M, turn / _CURVED_CELL_RAD)),
     )
     cells = np.maximum(cells, 2).astype(np.int64)
-    rep = np.repeat(np.arange(len(pieces)), cells + 1)
-    first = np.repeat(np.cumsum(cells + 1) - (cells + 1), cells + 1)
-    j = np.arange(rep.size) - first
-    chunks = [s0[rep] + length[rep] * j / cells[rep]]
+    head = np.ceil(np.maximum(fine_m, fine_until_m - s0) / _STRAIGHT_CELL_M)
+    tail = math.ceil(fine_m / _STRAIGHT_CELL_M) if math.isfinite(fine_m) else 0
+    long = straight & ((head + tail + 2) * _STRAIGHT_CELL_M < length)
+    head_cells = np.where(long, head, 0).astype(np.int64)
+    tail_cells = np.where(long, tail, 0).astype(np.int64)
+    return cells, long, head_cells, tail_cells
+
+
+def grid_size(pieces: FloatArray, ramp_nodes: int, fine_m: float = math.inf,
+              fine_until_m: float = 0.0) -> int:
+    """How many nodes :func:`node_grid` makes for these arguments (at most; no allocation)."""
+    cells, long, head, tail = _cell_counts(pieces, fine_m, fine_until_m)
+    uniform = int(np.sum(np.where(long, 0, cells + 1)))
+    return uniform + int(np.sum(np.where(long, head + tail + 2, 0))) + ramp_nodes
+
+
+def node_grid(pieces: FloatArray, ramp_nodes_m: FloatArray, fine_m: float = math.inf,
+              fine_until_m: float = 0.0) -> FloatArray:
+    """Arc-length nodes [m]: every piece boundary, cells fine on curves, plus ramp nodes.
+
+    A straight longer than its fine ends (``fine_m`` from each end, and from its start
+    up to ``fine_until_m`` of the whole path) has fine cells there and one cell in
+    between: the speed changes only near the ends (where the path accelerates
+    from or brakes for a corner, the ramp or the stop), so the middle is at cruise
+    speed and one cell is exact. This makes a straight's cost independent of its
+    length; ``fine_m = inf`` gives fine cells everywhere.
+    """
+    s0, length = pieces[:, 0], pieces[:, 1]
+    cells, long, head, tail = _cell_counts(pieces, fine_m, fine_until_m)
+    short = ~long
+    step = np.full(len(pieces), _STRAIGHT_CELL_M)
+    chunks = [
+        _combs(s0[short], cells[short], length[short] / cells[short]),
+        _combs(s0[long], head[long], step[long]),
+        _combs(s0[long] + length[long], tail[long], -step[long]),
+    ]
     total = float(pieces[-1, 0] + pieces[-1, 1])
     chunks.append(ramp_nodes_m[ramp_nodes_m < total])
     # Sorted, then near-duplicates dropped (exact duplicates included). Not
@@ -145,14 +188,65 @@ def speed_profile(
     return speeds
 
 
-def grid_for(pieces: FloatArray, limits: PathLimits, start_speed_mps: float) -> FloatArray:
-    """Node grid with the ramp resolved: nodes where the ramp is at t = k tau / 50."""
+class PathBudgetError(ValueError):
+    """A path would need more arc-length nodes than its budget allows.
+
+    Attributes:
+        nodes: how many the path needs.
+        budget: the most allowed.
+    """
+
+    def __init__(self, nodes: int, budget: int, length_m: float) -> None:
+        super().__init__(
+            f"the path needs {nodes} samples for {length_m / 1000.0:.1f} km, over the "
+            f"limit of {budget} (fewer corners or shorter curves)")
+        self.nodes = nodes
+        self.budget = budget
+
+
+def fine_zones(limits: PathLimits, start_speed_mps: float) -> tuple[float, float]:
+    """(fine_m, fine_until_m) for :func:`node_grid`: how far from a straight's ends the
+    speed can still change (accelerating to or braking from the faster of cruise and
+    start speed), and how far the start-up ramp and a takeover's braking reach [m]."""
+    a = limits.max_accel_mps2
+    v = max(limits.cruise_speed_mps, start_speed_mps)
+    margin = 2.0 * _STRAIGHT_CELL_M
+    fine_m = v * v / (2.0 * a) + margin
+    ramp_m = 10.0 * limits.start_tau_s * limits.cruise_speed_mps  # ramp_ceiling's reach
+    return fine_m, ramp_m + start_speed_mps**2 / (2.0 * a) + margin
+
+
+def _ramp_nodes(limits: PathLimits, start_speed_mps: float) -> FloatArray:
+    """Nodes where the ramp is at t = k tau / 50 (none without a ramp)."""
     cruise, tau = limits.cruise_speed_mps, limits.start_tau_s
     if tau == 0.0 or start_speed_mps >= cruise:
-        return node_grid(pieces, np.zeros(0))
+        return np.zeros(0)
     t = np.linspace(0.0, 8.0 * tau, 401)
-    ramp_s = cruise * t - (cruise - start_speed_mps) * tau * (1.0 - np.exp(-t / tau))
-    return node_grid(pieces, ramp_s)
+    ramp_s: FloatArray = cruise * t - (cruise - start_speed_mps) * tau * (1.0 - np.exp(-t / tau))
+    return ramp_s
+
+
+def count_nodes(pieces: FloatArray, limits: PathLimits, start_speed_mps: float) -> int:
+    """How many nodes :func:`grid_for` makes (at most), without making them."""
+    ramp = _ramp_nodes(limits, start_speed_mps)
+    return grid_size(pieces, len(ramp), *fine_zones(limits, start_speed_mps))
+
+
+def grid_for(pieces: FloatArray, limits: PathLimits, start_speed_mps: float,
+             max_nodes: int | None = None) -> FloatArray:
+    """Node grid with the ramp resolved: nodes where the ramp is at t = k tau / 50.
+
+    Raises:
+        PathBudgetError: if it would hold more than ``max_nodes`` nodes (checked
+            before any node is made).
+    """
+    ramp = _ramp_nodes(limits, start_speed_mps)
+    fine_m, fine_until_m = fine_zones(limits, start_speed_mps)
+    if max_nodes is not None:
+        nodes = grid_size(pieces, len(ramp), fine_m, fine_until_m)
+        if nodes > max_nodes:
+            raise PathBudgetError(nodes, max_nodes, float(pieces[-1, 0] + pieces[-1, 1]))
+    return node_grid(pieces, ramp, fine_m, fine_until_m)
 
 
 def cell_kappa(pieces: FloatArray, s_nodes: FloatArray) -> FloatArray:

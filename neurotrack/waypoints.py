@@ -63,9 +63,43 @@ from neurotrack.path_geometry import (
     start_vertices,
 )
 from neurotrack.path_query import ChordIndex
-from neurotrack.speed_profile import PathLimits, cell_kappa, grid_for, speed_profile
+from neurotrack.speed_profile import (
+    PathBudgetError,
+    PathLimits,
+    cell_kappa,
+    count_nodes,
+    grid_for,
+    speed_profile,
+)
 
-__all__ = ["MAX_DEFLECTION_RAD", "MERGE_DISTANCE_M", "PathLimits", "Points", "WaypointPath"]
+__all__ = [
+    "MAX_DEFLECTION_RAD", "MAX_PATH_NODES", "MERGE_DISTANCE_M", "PathBudgetError", "PathLimits",
+    "Points", "WaypointPath", "path_nodes",
+]
+
+#: The most arc-length nodes one path may have. A node costs about 0.45 kB and
+#: 4 us to build (``benchmarks/bench_path_budget.py``), so this bounds a build to
+#: roughly 90 MB and 1 s on the rover's computer; a long straight costs a few
+#: nodes at its ends whatever its length, a corner tens to hundreds (fine on
+#: curves), so the budget is met by all but missions of thousands of wide curves.
+MAX_PATH_NODES = 200_000
+
+
+def path_nodes(points_xy: Points, limits: PathLimits) -> int:
+    """How many nodes the path from rest through ``points_xy`` needs (its build cost).
+
+    Shapes the path (pieces only, about 10 us a waypoint), makes no nodes: a cheap
+    check that a mission can be built within :data:`MAX_PATH_NODES`.
+
+    Raises:
+        ValueError: naming the bad point or corner (as :meth:`WaypointPath.build`).
+    """
+    vertices, index_map = clean_points(points_xy)
+    first_input = {v: i for i, v in reversed(list(enumerate(index_map)))}
+    names = ["the start"] + [f"waypoint {first_input[v]}" for v in range(1, len(vertices))]
+    deflection, fillet, tangent = fit_corners(vertices, limits.corner_radius_m, names)
+    pieces, _ = lay_pieces(vertices, deflection, fillet, tangent)
+    return count_nodes(pieces, limits, 0.0)
 
 
 class WaypointPath:
@@ -122,6 +156,7 @@ class WaypointPath:
         limits: PathLimits,
         start_speed_mps: float = 0.0,
         start_heading_rad: float | None = None,
+        max_nodes: int = MAX_PATH_NODES,
     ) -> WaypointPath:
         """Shape and time a path through ``points_xy`` ([[x, y], ...] [m], ENU).
 
@@ -131,8 +166,10 @@ class WaypointPath:
             limits: speed, acceleration and turn limits.
             start_speed_mps: path speed at t = 0 [m/s] (a takeover while moving).
             start_heading_rad: path heading at t = 0 [rad]; None = along the first leg.
+            max_nodes: the node budget (checked before the nodes are made).
 
         Raises:
+            PathBudgetError: (a ValueError) the path needs more than ``max_nodes``.
             ValueError: naming the bad point, corner or argument.
         """
         if not (math.isfinite(start_speed_mps) and start_speed_mps >= 0.0):
@@ -154,7 +191,7 @@ class WaypointPath:
         names += [f"waypoint {first_input[v]}" for v in range(1, len(vertices) - virtual)]
         deflection, fillet, tangent = fit_corners(vertices, radius, names)
         pieces, vertex_s = lay_pieces(vertices, deflection, fillet, tangent)
-        s_nodes = grid_for(pieces, limits, start_speed_mps)
+        s_nodes = grid_for(pieces, limits, start_speed_mps, max_nodes)
         kappa = cell_kappa(pieces, s_nodes)
         v_nodes = speed_profile(s_nodes, kappa, limits, start_speed_mps)
         vertex_of_input = [0 if v == 0 else v + virtual for v in index_map]

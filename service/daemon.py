@@ -30,6 +30,8 @@ import contextlib
 import logging
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 
 from neurotrack.controllers import make_tracker
 from neurotrack.geometry import STOP
@@ -48,6 +50,7 @@ from .mavlink.link import MavlinkLink, MavMessage
 from .mavlink.telemetry import StatusSnapshot, Telemetry
 from .mavlink.transport import MavlinkTransport
 from .mission.model import Mission
+from .mission.pathcheck import path_problem
 from .mission.server import MissionServer
 from .mission.store import MissionStore, MissionStoreError
 from .notify import Notifier
@@ -159,6 +162,9 @@ class Daemon:
         self._mission_seqs: tuple[int, ...] = ()  # item seq of each waypoint the loop drives
         self._vehicle: VehicleStatus | None = None  # the last vehicle status, for telemetry
         self._speed_mps: float | None = None  # ground speed of the last accepted pose
+        # Uploaded missions are checked (can their path be built within budget?) here,
+        # off the event loop: ~90 ms for 2000 items would cost ticks.
+        self._checker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mission-check")
 
     # ----------------------------------------------------------------- setup
 
@@ -171,7 +177,9 @@ class Daemon:
                 store=MissionStore(self.config.storage.mission_path), origin=lambda: self.origin,
                 on_mission=self._on_mission, clock=MISSION_CLOCK,
                 system_id=self.config.link.system_id,
-                component_id=self.config.link.component_id)
+                component_id=self.config.link.component_id,
+                check=partial(path_problem, limits=self.control.path_limits),
+                executor=self._checker)
         except MissionStoreError as exc:
             raise InitializationError(f"stored mission is unusable: {exc}") from exc
         current = server.current
@@ -222,6 +230,7 @@ class Daemon:
                 await self.transport.close()
         if self.runlog is not None:
             self.runlog.close()
+        self._checker.shutdown(wait=False, cancel_futures=True)
         self.notifier.close()
 
     # ----------------------------------------------------------------- running
@@ -373,8 +382,11 @@ class Daemon:
             self._build = None
             exc = future.exception()
             if exc is not None and not isinstance(exc, ValueError):
-                raise exc  # a bug, not a bad mission: end the run (zeros are streamed)
-            result = exc if isinstance(exc, ValueError) else future.result()
+                # Out of memory, or a bug: the mission is not driven (and is kept and
+                # reported, as an undrivable one is); the daemon goes on streaming zeros.
+                _log.error("event=path_build_failed error=%r", exc, exc_info=exc)
+                exc = ValueError(f"path build failed: {type(exc).__name__}: {exc}"[:200])
+            result = exc if exc is not None else future.result()
             self.control.install_path(request, result, now)
         if self._build is None:
             wanted = self.control.claim_request()

@@ -19,8 +19,13 @@ Upload (client -> server)::
   sends them, must not start a storm of requests and duplicates).
 * No item within ``item_s`` (250 ms): re-request, up to ``retries`` (5) times,
   then MISSION_ACK(OPERATION_CANCELLED).
+* A complete mission is checked before it is stored (``check``, run on ``executor``
+  off the event loop; the daemon checks that its path can be built within the
+  path-build budget, see :mod:`.pathcheck`). Until the check answers the upload
+  still counts as in progress (others are DENIED), then the ACK goes out.
 * Any refusal (unsupported command or frame, bad value, global item before the
-  origin is known, store failure) ends the transfer with a MISSION_ACK naming
+  origin is known, a path that cannot be built or is over budget, store failure)
+  ends the transfer with a MISSION_ACK naming
   the result plus a STATUSTEXT saying why; the active mission is untouched.
 * The final ACK is repeated if the uploader re-sends its last item (the ACK was
   lost) within ``default_s * (retries + 1)`` of completion.
@@ -43,6 +48,7 @@ from __future__ import annotations
 import itertools
 import logging
 from collections.abc import Callable
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -107,6 +113,15 @@ class _Upload:
         return len(self.items)
 
 
+@dataclass(slots=True)
+class _Checking:
+    """A complete upload whose mission is being checked (see ``check``)."""
+
+    upload: _Upload
+    mission: Mission
+    future: Future[tuple[int, str] | None]
+
+
 @dataclass(frozen=True, slots=True)
 class _Done:
     count: int
@@ -129,6 +144,10 @@ class MissionServer:
         system_id: our MAVLink system id.
         component_id: our MAVLink component id (191, ONBOARD_COMPUTER).
         timeouts: the mission guide's timeouts and retries.
+        check: called with a complete upload's mission before it is stored; returns
+            None to accept it or (MISSION_ACK result, reason) to refuse it.
+        executor: where ``check`` runs (a worker thread in the daemon: it may take
+            tens of milliseconds); None = inline, answered at once.
     """
 
     def __init__(
@@ -141,6 +160,8 @@ class MissionServer:
         system_id: int = 1,
         component_id: int = 191,
         timeouts: TransferTimeouts | None = None,
+        check: Callable[[Mission], tuple[int, str] | None] | None = None,
+        executor: Executor | None = None,
     ) -> None:
         self._store = store
         self._origin = origin
@@ -150,6 +171,9 @@ class MissionServer:
         self._timeouts = timeouts or TransferTimeouts()
         self._current: Mission | None = store.load()
         self._upload: _Upload | None = None
+        self._check = check
+        self._executor = executor
+        self._checking: _Checking | None = None
         self._done: dict[Peer, _Done] = {}
         self._downloads: dict[Peer, tuple[Mission, float]] = {}
         self._text_ids = itertools.cycle(range(1, 65536))
@@ -174,8 +198,8 @@ class MissionServer:
 
     @property
     def upload_in_progress(self) -> bool:
-        """True while an upload is running."""
-        return self._upload is not None
+        """True while an upload is running (or its mission is being checked)."""
+        return self._upload is not None or self._checking is not None
 
     # ------------------------------------------------------------------ dispatch
 
@@ -191,7 +215,9 @@ class MissionServer:
         handler(msg, link, (msg.get_srcSystem(), msg.get_srcComponent()))
 
     def poll(self, now: float) -> None:
-        """Run timeouts: re-request a missing item, or cancel after the retries."""
+        """Run timeouts: re-request a missing item, or cancel after the retries; answer an
+        upload whose check has finished."""
+        self._answer_check(now)
         up = self._upload
         if up is not None and now >= up.deadline_s:
             if up.retries_left > 0:
@@ -243,6 +269,7 @@ class MissionServer:
             self._ack(link, peer, RESULT_NO_SPACE)
             return
         self._done.pop(peer, None)
+        self._checking = None  # the uploader restarts: the mission being checked is not wanted
         if count == 0:
             self._upload = None
             self._replace(link, peer, EMPTY_MISSION, count, now)
@@ -292,7 +319,37 @@ class MissionServer:
         except MissionRejectedError as exc:
             self._finish(up.link, up.peer, up.count, exc.result, now, exc.reason)
             return
-        self._replace(up.link, up.peer, mission, up.count, now)
+        if self._check is None:
+            self._replace(up.link, up.peer, mission, up.count, now)
+            return
+        future: Future[tuple[int, str] | None]
+        if self._executor is None:
+            future = Future()
+            try:
+                future.set_result(self._check(mission))
+            except Exception as exc:  # reported as the upload's refusal
+                future.set_exception(exc)
+        else:
+            future = self._executor.submit(self._check, mission)
+        self._checking = _Checking(up, mission, future)
+        self._answer_check(now)
+
+    def _answer_check(self, now: float) -> None:
+        """Store and ACK a checked mission, or refuse it, once its check has finished."""
+        checking = self._checking
+        if checking is None or not checking.future.done():
+            return
+        self._checking = None
+        up = checking.upload
+        try:
+            problem = checking.future.result()
+        except Exception as exc:  # a failed check refuses, never ends the daemon
+            _log.error("event=mission_check_failed error=%r", exc, exc_info=exc)
+            problem = (RESULT_ERROR, f"path check failed: {type(exc).__name__}")
+        if problem is not None:
+            self._finish(up.link, up.peer, up.count, problem[0], now, problem[1])
+            return
+        self._replace(up.link, up.peer, checking.mission, up.count, now)
 
     def _replace(self, link: ReplyLink, peer: Peer, mission: Mission, count: int,
                  now: float) -> None:
@@ -329,7 +386,8 @@ class MissionServer:
         up.deadline_s = now + self._timeouts.item_s
 
     def _busy_for(self, peer: Peer) -> bool:
-        return self._upload is not None and self._upload.peer != peer
+        up = self._upload or (self._checking.upload if self._checking is not None else None)
+        return up is not None and up.peer != peer
 
     # ------------------------------------------------------------------ download
 
@@ -374,6 +432,7 @@ class MissionServer:
             self._ack(link, peer, RESULT_DENIED)
             return
         self._upload = None
+        self._checking = None
         self._replace(link, peer, EMPTY_MISSION, 0, self._clock())
 
     def _on_set_current(self, msg: MavMessage, link: ReplyLink, peer: Peer) -> None:

@@ -175,7 +175,8 @@ def test_sampling_work_does_not_grow_with_the_number_of_waypoints() -> None:
         return [[6.0 * i, 3.0 * (i % 2)] for i in range(n)]
 
     small = WaypointPath.build(zigzag(10), PathLimits())
-    large = WaypointPath.build(zigzag(10_000), PathLimits())
+    # 330 000 nodes: over the default budget (a mission holds at most 2000 items).
+    large = WaypointPath.build(zigzag(10_000), PathLimits(), max_nodes=400_000)
     assert len(large.waypoint_s) == 10_000
     # Times within the first legs, where both paths have the same pieces.
     for t in np.linspace(0.5, 0.5 * small.duration_s, 25).tolist():
