@@ -82,7 +82,7 @@ __all__ = [
 #: roughly 90 MB and 1 s on the rover's computer; a long straight costs a few
 #: nodes at its ends whatever its length, a corner tens to hundreds (fine on
 #: curves), so the budget is met by all but missions of thousands of wide curves.
-MAX_PATH_NODES = 200_000
+MAX_PATH_NODES = 150_000
 
 
 def path_nodes(points_xy: Points, limits: PathLimits) -> int:

@@ -99,6 +99,16 @@ class RateLimitedLog:
         self._logger.log(level, f"event={event} {fmt}{tail}", *args)
 
 
+def path_limits_of(config: Config) -> PathLimits:
+    """How the config's ``path`` section shapes waypoints into a path."""
+    path = config.path
+    return PathLimits(
+        cruise_speed_mps=path.cruise_speed_mps, max_accel_mps2=path.max_accel_mps2,
+        max_lateral_accel_mps2=path.max_lateral_accel_mps2,
+        max_yaw_rate_rad_s=path.max_yaw_rate_rad_s, turn_radius_m=path.turn_radius_m,
+        start_tau_s=path.start_tau_s, arrival_tolerance_m=path.arrival_tolerance_m)
+
+
 def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
     """The control tick's steps from the config, composed into one loop.
 
@@ -108,11 +118,7 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
     tracker = make_tracker(config.controller.type, **config.controller.gains_dict())
     rover_limits = RoverLimits(lim.max_speed_mps, lim.max_accel_mps2, lim.max_yaw_rate_rad_s,
                                lim.max_yaw_accel_rad_s2)
-    path_limits = PathLimits(
-        cruise_speed_mps=path.cruise_speed_mps, max_accel_mps2=path.max_accel_mps2,
-        max_lateral_accel_mps2=path.max_lateral_accel_mps2,
-        max_yaw_rate_rad_s=path.max_yaw_rate_rad_s, turn_radius_m=path.turn_radius_m,
-        start_tau_s=path.start_tau_s, arrival_tolerance_m=path.arrival_tolerance_m)
+    path_limits = path_limits_of(config)
     params = SafetyParams(
         pose_timeout_s=safety.pose_timeout_s, max_pose_jump_m=safety.max_pose_jump_m,
         max_speed_mps=lim.max_speed_mps, reanchor_after_s=safety.reanchor_after_s,
@@ -178,7 +184,7 @@ class Daemon:
                 on_mission=self._on_mission, clock=MISSION_CLOCK,
                 system_id=self.config.link.system_id,
                 component_id=self.config.link.component_id,
-                check=partial(path_problem, limits=self.control.path_limits),
+                check=partial(path_problem, limits=path_limits_of(self.config)),
                 executor=self._checker)
         except MissionStoreError as exc:
             raise InitializationError(f"stored mission is unusable: {exc}") from exc

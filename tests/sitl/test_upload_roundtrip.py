@@ -46,9 +46,10 @@ class DaemonRig:
     """The daemon and the simulator as processes, on free loopback ports."""
 
     def __init__(self, folder: Path, *, with_sim: bool = True,
-                 signing_key: Path | None = None) -> None:
+                 signing_key: Path | None = None, config: str = "") -> None:
         self.folder = folder
         self.signing_key = signing_key
+        self.config = config
         self.state_dir = folder / "state"
         self.ap_port = free_udp_port()
         self.gcs_port = free_udp_port()
@@ -70,11 +71,14 @@ class DaemonRig:
                "--state-dir", str(self.state_dir), "--log-level", "info"]
         sim = [sys.executable, "-m", "neurotrack", "sim", "--mavlink",
                f"udpout:127.0.0.1:{self.ap_port}"]
+        config = self.config
         if self.signing_key is not None:
-            config = self.folder / "neurotrack.yaml"
-            config.write_text(f"link:\n  signing_key_path: {self.signing_key}\n")
-            run += ["--config", str(config)]
+            config += f"link:\n  signing_key_path: {self.signing_key}\n"
             sim += ["--signing-key", str(self.signing_key)]
+        if config:
+            path = self.folder / "neurotrack.yaml"
+            path.write_text(config)
+            run += ["--config", str(path)]
         self._spawn(run, "daemon.log", env)
         if self.with_sim:
             self._spawn(sim, "sim.log", env)

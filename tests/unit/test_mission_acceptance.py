@@ -62,7 +62,7 @@ def square(side_m: float, n: int) -> list[tuple[float, float]]:
 
 def test_a_mission_over_the_path_budget_is_refused_naming_the_limit_and_not_stored(
         tmp_path: Path) -> None:
-    rig = Rig(tmp_path, PathLimits(turn_radius_m=2000.0), executor=None)
+    rig = Rig(tmp_path, PathLimits(turn_radius_m=100.0), executor=None)
     rig.upload(Client(), [(0.0, 0.0), (20.0, 0.0)])
     assert acks(rig.link) == [mav.MAV_MISSION_ACCEPTED]
     kept = rig.store.load()

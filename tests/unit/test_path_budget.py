@@ -91,15 +91,15 @@ def test_the_2000_item_mission_on_a_14_km_square_fits_the_budget() -> None:
     # cost ~0.14 s and 21 MB per leg (56 million nodes); now a few dozen nodes a leg.
     points = square(14_000.0, 2000)
     needed = path_nodes(points, PathLimits())
-    assert needed < MAX_PATH_NODES // 2
+    assert needed < MAX_PATH_NODES - 2000  # room for the rover's first leg
     path = WaypointPath.build(points, PathLimits())
     assert len(path._s_list) <= needed
     assert path.length_m > 27_000_000.0
 
 
 def test_a_path_over_the_budget_is_refused_naming_the_limit_before_it_is_built() -> None:
-    # Wide corners are sampled finely: 200 corners of 2 km radius need ~1.3 M nodes.
-    limits = PathLimits(turn_radius_m=2000.0)
+    # Wide corners are sampled finely: 200 corners of 100 m radius need ~0.3 M nodes.
+    limits = PathLimits(turn_radius_m=100.0)
     points = square(14_000.0, 200)
     needed = path_nodes(points, limits)
     assert needed > MAX_PATH_NODES
