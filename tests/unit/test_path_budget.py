@@ -69,8 +69,10 @@ def test_coarse_straights_give_the_speed_profile_of_fine_sampling_everywhere(
     v_coarse = speed_profile(coarse, cell_kappa(pieces, coarse), limits, 0.0)
     assert len(coarse) <= len(fine)
     # v^2 is linear in s within a cell: the coarse profile read at the fine nodes.
+    # Where both grids have nodes the profiles agree to what node placement moves: the
+    # corner between accelerating and cruising is cut within one cell (2 a ds in v^2).
     v2_at_fine = np.interp(fine, coarse, v_coarse**2)
-    assert np.sqrt(v2_at_fine) == pytest.approx(v_fine, abs=1e-6 + 0.02 * cruise)
+    assert v2_at_fine == pytest.approx(v_fine**2, abs=2.0 * accel * 0.5 + 1e-9)
     # Both are within the limits (node placement moves where a cell cuts the corner
     # between accelerating and cruising, by ~1e-5 m/s either way).
     assert np.all(np.abs(np.diff(v_coarse**2) / (2.0 * np.diff(coarse))) <= accel * (1 + 1e-9))
