@@ -23,11 +23,31 @@ and holds there. Each step, r is chosen so that the speed handed out, r vd,
 differs from the previous one by at most ``max_accel_mps2 * dt``: no steps in
 the reference speed, whatever the robot does. (The path's own profile already
 keeps within that limit, so r = 1 reproduces the path's timing exactly.)
+
+Progress. The robot's projection is searched only near the progress already
+made: from ``window_m`` behind its last projection to ``window_m`` ahead, never
+past the next waypoint it has not reached, and never back behind the last one it
+has (less the arrival tolerance). Waypoints are reached in order and the count
+never goes down: the next one is reached when the robot's projection comes
+within ``arrival_tolerance_m`` of it along the path, or the robot itself within
+``arrival_tolerance_m`` of its point on the path (so a rover that cuts a detour
+of the path, such as the loop a path makes to reach a first waypoint a few mm
+behind the rover, is not held at the detour). A projection held at the front
+edge is at the next waypoint, which is then reached: the edge never stalls a
+robot that is really there. This holds for every projection, each step, a
+restart after a stop (:meth:`ReferenceGovernor.reset_from`) and the first one:
+so a robot standing at the start of a closed path (a square that ends where it
+starts) is at the start, not at the end, and a robot beside a later leg (a
+lawnmower's next row, a hairpin's way back) stays on its own, whatever the pose
+rate, drops or stalls. The path is :attr:`~ReferenceGovernor.done` only when
+every waypoint has been reached in order, the robot's last pose is within
+``arrival_tolerance_m`` of the last point, and the reference has arrived there.
 """
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 
 from neurotrack.geometry import DesiredState, Pose
 from neurotrack.waypoints import WaypointPath
@@ -51,7 +71,8 @@ class ReferenceGovernor:
         slow_lead_m: lead at which slowing starts [m]; None = max_lead_m / 2.
             Must be in [0, max_lead_m).
         window_m: arc-length window for projecting the robot near its last
-            projection [m] (keeps it on the right leg of a crossing path).
+            projection [m] (keeps it on the right leg of a crossing path); the
+            window never reaches past the next waypoint not yet reached.
 
     Raises:
         ValueError: naming the bad argument.
@@ -81,6 +102,8 @@ class ReferenceGovernor:
         self._rate = 1.0
         self._robot_s: float | None = None
         self._robot_xy = (math.nan, math.nan)
+        self._reached = 1  # path points reached (the first is where the path starts)
+        self._next_xy = self._point_xy(1)  # where the next one to reach is
         self._timing_at: tuple[float, tuple[float, float, float]] | None = None
         self.time_s = 0.0
 
@@ -107,6 +130,16 @@ class ReferenceGovernor:
         return 0.0 if self._robot_s is None else self._robot_s
 
     @property
+    def reached(self) -> int:
+        """How many of the path's points the robot has reached, in order (never decreases).
+
+        The first point (where the path starts) counts as reached; all of them
+        (``len(path.waypoint_s)``) once the robot's projection is within
+        ``arrival_tolerance_m`` of the end.
+        """
+        return self._reached
+
+    @property
     def lead_m(self) -> float:
         """Along-track lead of the reference over the robot [m]."""
         return self.s_m - self.robot_s_m
@@ -120,8 +153,9 @@ class ReferenceGovernor:
 
     @property
     def done(self) -> bool:
-        """Reference at the end and the robot within arrival tolerance of the last point."""
-        if self._tau_s < self.path.duration_s:
+        """The robot has arrived: every waypoint reached in order, its last pose within
+        arrival tolerance of the last point, and the reference at the end."""
+        if self._tau_s < self.path.duration_s or self._reached < len(self.path.waypoint_s):
             return False
         end = self.path.end_pose
         x, y = self._robot_xy
@@ -139,14 +173,13 @@ class ReferenceGovernor:
             raise ValueError(f"dt must be finite and >= 0, got {dt!r}")
         if not robot.is_finite():
             raise ValueError(f"robot pose must be finite, got {robot}")
-        self._robot_s = self.path.project(robot.x, robot.y, self._robot_s, self.window_m)
-        self._robot_xy = (robot.x, robot.y)
+        self._project(robot)
         v_prev = self._rate * self._timing()[1]  # the speed last handed out
         # Over this step the reference moves at the rate in force; then the rate for
         # the new point is chosen so the handed-out speed steps by <= max_accel * dt.
         self._tau_s = min(self._tau_s + self._rate * dt, self.path.duration_s)
         s_ref, v_path, _ = self._timing()
-        self._rate = self._next_rate(dt, s_ref - self._robot_s, v_path, v_prev)
+        self._rate = self._next_rate(dt, s_ref - self.robot_s_m, v_path, v_prev)
         self.time_s += dt
         return self.desired()
 
@@ -158,16 +191,16 @@ class ReferenceGovernor:
         return DesiredState(x, y, theta, v, v * kappa)
 
     def reset_from(self, robot: Pose) -> DesiredState:
-        """Restart from rest at the robot's closest path point (after a stop or hold).
+        """Restart from rest at the robot's projection near its progress (after a stop).
 
-        The whole path is searched (no hint), the rate restarts at 0 and ramps
-        up within the acceleration limit.
+        The projection is searched as in every step (see the module docstring): near
+        the progress already made, never past a waypoint not yet reached. The rate
+        restarts at 0 and ramps up within the acceleration limit.
         """
         if not robot.is_finite():
             raise ValueError(f"robot pose must be finite, got {robot}")
-        self._robot_s = self.path.project(robot.x, robot.y)
-        self._robot_xy = (robot.x, robot.y)
-        self._tau_s = self.path.time_at_s(self._robot_s)
+        self._project(robot)
+        self._tau_s = self.path.time_at_s(self.robot_s_m)
         self._rate = 0.0
         return self.desired()
 
@@ -177,11 +210,38 @@ class ReferenceGovernor:
         """
         if not robot.is_finite():
             raise ValueError(f"robot pose must be finite, got {robot}")
-        self._robot_s = self.path.project(robot.x, robot.y, 0.0, self.window_m)
-        self._robot_xy = (robot.x, robot.y)
-        self._tau_s = self.path.time_at_s(self._robot_s)
+        self._robot_s, self._reached, self._next_xy = None, 1, self._point_xy(1)  # at the start
+        self._project(robot)
+        self._tau_s = self.path.time_at_s(self.robot_s_m)
         self._rate = 1.0
         return self.desired()
+
+    def _project(self, robot: Pose) -> None:
+        """Project the robot onto the window near its progress; count waypoints reached."""
+        ws = self.path.waypoint_s
+        tol = self.path.limits.arrival_tolerance_m
+        s_prev = self.robot_s_m
+        s_next_wp = ws[self._reached] if self._reached < len(ws) else self.path.length_m
+        hi = min(s_prev + self.window_m, s_next_wp)
+        lo = min(max(s_prev - self.window_m, ws[self._reached - 1] - tol), hi)
+        s = self.path.project_within(robot.x, robot.y, lo, hi, s_prev)
+        self._robot_s = s
+        self._robot_xy = (robot.x, robot.y)
+        reached = bisect_right(ws, s + tol, self._reached)  # along the path
+        while reached < len(ws):  # or by the robot's own position, next one first
+            x, y = self._next_xy if reached == self._reached else self._point_xy(reached)
+            if math.hypot(robot.x - x, robot.y - y) > tol:
+                break
+            reached += 1
+        if reached != self._reached:
+            self._reached = reached
+            self._next_xy = self._point_xy(reached)
+
+    def _point_xy(self, index: int) -> tuple[float, float]:
+        """The path's point at its ``index``-th waypoint (its end past the last)."""
+        ws = self.path.waypoint_s
+        x, y, _, _ = self.path.geometry_at_s(ws[min(index, len(ws) - 1)])
+        return x, y
 
     def _timing(self) -> tuple[float, float, float]:
         """``path.timing(tau)``, remembered for the last tau (a tick asks up to 3 times)."""

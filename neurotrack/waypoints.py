@@ -45,7 +45,7 @@ limits and speed profile ``neurotrack.speed_profile``, the nearest-chord index
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
+from bisect import bisect_left, bisect_right
 
 import numpy as np
 
@@ -296,6 +296,29 @@ class WaypointPath:
             k, u = self._index.nearest_anywhere(x, y)
         s_lo, s_hi = self._s_list[k], self._s_list[k + 1]
         return self._refine(x, y, s_lo + u * (s_hi - s_lo), s_lo, s_hi)
+
+    def project_within(self, x: float, y: float, s_lo: float, s_hi: float,
+                       s_hint: float | None = None) -> float:
+        """Arc length [m] of the point closest to (x, y) [m] among arc lengths [s_lo, s_hi].
+
+        The window is clamped to the path; the answer never leaves it (a point nearest
+        to a part of the path beyond ``s_hi`` gets ``s_hi``). ``s_hint`` (a guess in
+        the window, e.g. the last answer) only makes it faster. O(log n + window).
+        """
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError(f"cannot project a non-finite point ({x!r}, {y!r})")
+        if not (math.isfinite(s_lo) and math.isfinite(s_hi)):
+            raise ValueError(f"the window must be finite, got [{s_lo!r}, {s_hi!r}]")
+        s_lo = min(max(s_lo, 0.0), self.length_m)
+        s_hi = min(max(s_hi, s_lo), self.length_m)
+        last = len(self._s_list) - 1
+        lo = min(max(0, bisect_right(self._s_list, s_lo) - 1), last - 1)
+        hi = min(last, max(lo + 1, bisect_left(self._s_list, s_hi)))
+        first = lo if s_hint is None else bisect_right(self._s_list, s_hint) - 1
+        k, u = self._index.nearest_in(x, y, lo, hi, min(max(first, lo), hi - 1))
+        s_k, s_k1 = self._s_list[k], self._s_list[k + 1]
+        s = self._refine(x, y, s_k + u * (s_k1 - s_k), s_k, s_k1)
+        return min(max(s, s_lo), s_hi)
 
     def cross_track_m(self, x: float, y: float) -> float:
         """Distance [m] from (x, y) to the closest point of the path (>= 0)."""

@@ -24,7 +24,6 @@ from __future__ import annotations
 import enum
 import logging
 import math
-from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -151,12 +150,8 @@ class MissionReference:
         if active is None:
             return None
         gov = active.governor
-        passed = gov.robot_s_m + self.path_limits.arrival_tolerance_m
-        # The first waypoint after the first whose arc length is beyond ``passed``
-        # (waypoint_s never decreases): a bisection, not a scan of the mission.
-        ws = gov.path.waypoint_s
-        j = bisect_right(ws, passed, 1)
-        return active.first_wp + min(j, len(ws) - 1) - 1
+        # The path's points are the rover's start, then mission waypoints from first_wp.
+        return active.first_wp + min(gov.reached, len(gov.path.waypoint_s) - 1) - 1
 
     # ----------------------------------------------------------------- events
 

@@ -125,12 +125,86 @@ def test_done_only_when_the_reference_ends_and_the_robot_arrives(path: WaypointP
 
 def test_reset_from_restarts_at_rest_at_the_robots_closest_point(path: WaypointPath) -> None:
     governor = ReferenceGovernor(path, max_lead_m=2.0)
+    _perfect_robot(governor, int(10.0 / DT))  # ~9 m down the first leg, then a stop
     d = governor.reset_from(Pose(12.0, 0.4, 0.0))
     assert (d.x, d.y, d.v) == pytest.approx((12.0, 0.0, 0.0), abs=1e-9)
     speeds = _perfect_robot(governor, 400)
     assert speeds[-1] == pytest.approx(1.0, abs=1e-6)
     for a, b in zip([0.0, *speeds], speeds, strict=False):
         assert abs(b - a) / DT <= LIMITS.max_accel_mps2 * (1 + 1e-6)
+
+
+# (0,4) ---- (4,4)     a closed square: it ends where it starts, at (0,0)
+#   |          |
+# (0,0) ---- (4,0)
+SQUARE = [[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0], [0.0, 0.0]]
+# Poses of a rover at rest at the start, a few mm off (EKF noise); the ones west of
+# (0,0) are nearer the last leg (x = 0) than the first (y = 0).
+AT_START = [Pose(-0.004, 0.002, 0.0), Pose(0.003, -0.001, 0.0), Pose(-0.002, 0.003, 0.0)]
+
+
+@pytest.mark.parametrize("side_m", [4.0, 1.0], ids=["4m", "1m-inside-the-window"])
+def test_a_robot_at_the_start_of_a_closed_path_is_at_its_start_not_its_end(
+    side_m: float,
+) -> None:
+    square = WaypointPath.build([[x * side_m / 4, y * side_m / 4] for x, y in SQUARE], LIMITS)
+    governor = ReferenceGovernor(square, max_lead_m=2.0)
+    for pose in AT_START:  # the first projection, then restarts after stops
+        governor.advance(DT, pose)
+        assert governor.robot_s_m < 0.01
+        governor.reset_from(pose)
+        assert governor.robot_s_m < 0.01
+        assert governor.s_m < 0.01, "the reference restarts at the start"
+    for _ in range(2000):  # 40 s at rest there: the reference waits, nothing completes
+        governor.advance(DT, AT_START[0])
+    assert governor.reached == 1
+    assert governor.progress < 0.01
+    assert not governor.done
+
+
+def test_a_restart_beside_a_later_leg_stays_on_its_own_leg() -> None:
+    # A lawnmower's rows 1 m apart; the robot stopped at (3, 0) on the first row and
+    # came back (pushed, or re-localised) 0.6 m towards the second.
+    #   (0,1) <----------- (6,1)
+    #                        ^
+    #   (0,0) -----------> (6,0)
+    rows = WaypointPath.build([[0.0, 0.0], [6.0, 0.0], [6.0, 1.0], [0.0, 1.0]], LIMITS)
+    governor = ReferenceGovernor(rows, max_lead_m=1.0)
+    d = governor.desired()
+    while governor.robot_s_m < 3.0:
+        d = governor.advance(DT, d.pose)
+    d = governor.reset_from(Pose(3.0, 0.6, 0.0))
+    assert (d.x, d.y) == pytest.approx((3.0, 0.0), abs=0.05)
+    assert governor.reached == 1  # (6, 0) is still ahead
+
+
+def test_the_projection_never_jumps_past_a_waypoint_not_yet_reached() -> None:
+    # A 1.5 m hairpin: at (2, 0.2) the robot is nearer the way back (y = 0.5) than the
+    # way out (y = 0), and the way back is well inside the 5 m window.
+    hairpin = WaypointPath.build([[0.0, 0.0], [3.0, 0.0], [3.0, 0.5], [0.0, 0.5]], LIMITS)
+    governor = ReferenceGovernor(hairpin, max_lead_m=1.0)
+    d = governor.desired()
+    while governor.robot_s_m < 2.0:
+        d = governor.advance(DT, d.pose)
+    governor.advance(DT, Pose(2.0, 0.3, 0.0))
+    assert governor.robot_s_m == pytest.approx(2.0, abs=0.05)
+    assert governor.reached == 1
+    while not governor.done:  # then on, waypoint after waypoint, to the end
+        d = governor.advance(DT, d.pose)
+    assert governor.reached == len(hairpin.waypoint_s)
+
+
+def test_reached_waypoints_are_counted_in_order_and_never_uncounted(path: WaypointPath) -> None:
+    governor = ReferenceGovernor(path, max_lead_m=2.0)
+    d = governor.desired()
+    counts = []
+    for _ in range(int(path.duration_s / DT) + 50):
+        d = governor.advance(DT, d.pose)
+        counts.append(governor.reached)
+    assert counts == sorted(counts)
+    assert counts[-1] == len(path.waypoint_s)
+    governor.advance(DT, Pose(0.0, 0.0, 0.0))  # back at the start (a glitch)
+    assert governor.reached == len(path.waypoint_s)
 
 
 def test_robot_projection_stays_on_its_leg_where_the_path_crosses() -> None:
