@@ -68,7 +68,8 @@ controller:
   # neural: a (A) [1/s], b (B) and d (D) [m/s] (b must equal d), k2, k3, tau_s [s].
   # neural_bounded: the neural gains plus a_w (Aw) [1/s] and b_w (Bw) [rad/s], the turn
   #   neuron's rate and bound (defaults 10, 10; keep a_w * k3 > k2 * cruise speed, and
-  #   b_w at most limits.max_yaw_rate_rad_s minus the path's largest yaw rate).
+  #   b_w at most limits.max_yaw_rate_rad_s). `neurotrack tune` prints this section
+  #   for a rover's limits.
   # backstepping: c1, c2, c3, tau_s.  pure_pursuit: lookahead_m [m], tau_s.
   a: 5.0
   b: 3.0

@@ -174,7 +174,8 @@ def _neural_bounded_into(p: BatchNeuralBoundedParams, vs: FloatArray, ws: FloatA
     with np.errstate(over="ignore", invalid="ignore"):  # 1e308 m off: handled below
         np.multiply(wk.e_l, p.k2, out=u)
         np.add(u, np.multiply(wk.se, p.k3, out=wk.tmp), out=u)  # k2 e_l + k3 sin eth
-        np.multiply(u, vdr, out=u)  # the turn neuron's input, eq 11's correction
+        np.multiply(u, vdr, out=u)  # eq 11's correction ...
+        np.multiply(u, np.divide(p.a_w, p.b_w), out=u)  # ... scaled: the turn neuron's input
         if not np.isfinite(u).all():  # overflowed (|k2 e_l| ~1e308): the neuron saturates
             g = np.add(p.k2 * wk.e_l, p.k3 * wk.se)
             bad = ~np.isfinite(u)
@@ -257,6 +258,7 @@ class BatchResult:
     rms_pos_error_m: FloatArray
     max_pos_error_m: FloatArray
     v_cmd_0: FloatArray
+    w_cmd_0: FloatArray
     max_abs_v_cmd: FloatArray
     max_abs_w_cmd: FloatArray
     max_abs_dv_dt: FloatArray
@@ -270,7 +272,8 @@ class _Summary:
     def __init__(self, n: int, band_m: float) -> None:
         self.sum_sq, self.max_err, self.err = np.zeros(n), np.zeros(n), np.zeros(n)
         self.max_v, self.max_w, self.max_dv, self.max_dw = (np.zeros(n) for _ in range(4))
-        self.v0, self.v_prev, self.w_prev, self.tmp = (np.zeros(n) for _ in range(4))
+        self.v0, self.w0, self.v_prev, self.w_prev = (np.zeros(n) for _ in range(4))
+        self.tmp = np.zeros(n)
         self.last_out = np.full(n, -1, dtype=np.int64)  # last sample outside the band
         self.band_m = band_m
 
@@ -287,6 +290,7 @@ class _Summary:
         np.maximum(self.max_w, np.abs(w, out=self.tmp), out=self.max_w)
         if k == 0:
             np.copyto(self.v0, v)
+            np.copyto(self.w0, w)
         else:
             for q, prev, peak in ((v, self.v_prev, self.max_dv), (w, self.w_prev, self.max_dw)):
                 np.abs(np.subtract(q, prev, out=self.tmp), out=self.tmp)
@@ -332,6 +336,7 @@ def run_batch(
     kind: BatchKind, params: BatchParams, reference: Reference, rover_params: RoverParams,
     starts: ArrayLike, dt: float, duration_s: float, *,
     sensor: PoseSensor | None = None, settle_band_m: float = 0.05,
+    on_step: Callable[[int, int], None] | None = None,
 ) -> BatchResult:
     """``closedloop.run_closed_loop`` for N robots at once, keeping per-robot summaries.
 
@@ -339,6 +344,7 @@ def run_batch(
     ``starts`` (N, 3)); ``rms_pos_error_m`` etc. as in ``Trajectory.metrics``, with
     the settling band ``settle_band_m`` [m]. ``sensor``: what the controllers see of
     the pose (default: the true pose every period, as ``run_closed_loop``).
+    ``on_step(k, n)``, if given, is called after each of the n + 1 samples (progress).
 
     Raises:
         ValueError: bad kind / params / starts / dt / duration / band, or a per-robot
@@ -360,6 +366,8 @@ def run_batch(
             seen, sample = sensor.measure(s, rng), sensor.sample_index(k, dt)
         law(k * dt, s if sensor.perfect else seen, d, dt, v, w, wk)
         summary.add(k, s, d, v, w, dt)
+        if on_step is not None:
+            on_step(k, n_steps)
         if k == n_steps:
             break
         uv, uw = clip_commands(rover_params, v, w)
@@ -368,5 +376,5 @@ def run_batch(
         else:
             s = simpson_step(rover_params, s, uv, uw, dt)
     return BatchResult(kind, s, summary.err.copy(), np.sqrt(summary.sum_sq / (n_steps + 1)),
-                       summary.max_err, summary.v0, summary.max_v, summary.max_w,
+                       summary.max_err, summary.v0, summary.w0, summary.max_v, summary.max_w,
                        summary.max_dv, summary.max_dw, summary.settle_times(n_steps, dt))

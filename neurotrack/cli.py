@@ -7,7 +7,7 @@ nor the simulator, and ``neurotrack run`` on a rover never imports matplotlib,
 cantools or the simulator.
 
     run, upload, mission, status        -> neurotrack.service.cli
-    sim, simulate, paper, demo, plot    -> neurotrack.sim.cli
+    sim, simulate, paper, tune, demo, plot -> neurotrack.sim.cli
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("neurotrack.sim.cli", "run the SITL rover (MAVLink and/or CAN)"),
     "simulate": ("neurotrack.sim.cli", "run a scenario file offline and print its metrics"),
     "paper": ("neurotrack.sim.cli", "reproduce the paper's section 3 (figures + metrics)"),
+    "tune": ("neurotrack.sim.cli", "sweep tracker gains for a rover's limits (batch simulator)"),
     "demo": ("neurotrack.sim.cli", "simulator + daemon + upload, end to end, in one command"),
     "plot": ("neurotrack.sim.cli", "figures from a daemon run log or a simulator log"),
 }

@@ -8,13 +8,13 @@ vc = vs + vd cos(eth), they are::
 
     deD/dt = wc eL - vs                     deL/dt = -wc eD + vd sin(eth)
     deth/dt = wd - wc                       dvs/dt = -(A + |eD|) vs + B eD      (B = D)
-    dws/dt = -(Aw + |u|) ws + Bw u,   u = vd (k2 eL + k3 sin eth)  (neural_bounded)
+    dws/dt = -(Aw + |q|) ws + Bw q,   q = (Aw / Bw) vd (k2 eL + k3 sin eth)  (bounded)
 
-(``neural`` has wc = wd + u instead of a ws state). The products |eD| vs and |u| ws
+(``neural`` has wc = wd + u instead of a ws state). The products |eD| vs and |q| ws
 are second order, so the Jacobian at x = 0 is exact for the linearisation. For the
 line (wd = 0) the lateral part of ``neural_bounded`` has the characteristic
-polynomial s^3 + Aw s^2 + Bw k3 vd s + Bw k2 vd^2, Hurwitz iff Aw k3 > k2 vd
-(Routh); the paper's law gives s^2 + k3 vd s + k2 vd^2, Hurwitz for any positive
+polynomial s^3 + Aw s^2 + Aw k3 vd s + Aw k2 vd^2 (Bw drops out), Hurwitz iff
+Aw k3 > k2 vd (Routh); the paper's law gives s^2 + k3 vd s + k2 vd^2, Hurwitz for any positive
 gains. :func:`spectral_abscissa` decides the general case (circle) numerically.
 """
 
@@ -38,13 +38,13 @@ def error_jacobian(params: NeuralParams | NeuralBoundedParams, vd: float, wd: fl
     """
     a, b, k2, k3 = params.a, params.b, params.k2, params.k3
     if isinstance(params, NeuralBoundedParams):
-        aw, bw = params.a_w, params.b_w
+        aw = params.a_w  # Bw (Aw / Bw) = Aw: the turn neuron has unit small-signal gain
         return np.array([
             [0.0, wd, 0.0, -1.0, 0.0],
             [-wd, 0.0, vd, 0.0, 0.0],
             [0.0, 0.0, 0.0, 0.0, -1.0],
             [b, 0.0, 0.0, -a, 0.0],
-            [0.0, bw * vd * k2, bw * vd * k3, 0.0, -aw],
+            [0.0, aw * vd * k2, aw * vd * k3, 0.0, -aw],
         ])
     return np.array([
         [0.0, wd, 0.0, -1.0],

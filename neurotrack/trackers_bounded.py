@@ -8,22 +8,23 @@ kind applies the same shunting idea to the turn: eq 11's correction
 
     u = vd (k2 eL + k3 sin eth)                                   [rad/s]
 
-is the input of a second shunting neuron ws, with decay rate Aw and bounds +-Bw::
+drives a second shunting neuron ws, with rate Aw and bounds +-Bw, through the input
+q = (Aw / Bw) u (the scale gives the neuron unit gain for small u)::
 
-    dws/dt = -Aw ws + (Bw - ws) f(u) - (Bw + ws) g(u)
+    dws/dt = -Aw ws + (Bw - ws) f(q) - (Bw + ws) g(q)
     vc = vs + vd cos(eth)                                          (eq 10, unchanged)
     wc = wd + ws                                                   (replaces eq 11)
 
 Both neurons are stepped exactly over each period (zero-order hold on their input,
 :func:`neurotrack.neuron.shunting_zoh`): the new state is a convex combination of
-the old one and the fixed point Bw u / (Aw + |u|), both in [-Bw, Bw]. Hence, for
-any error and any control period,
+the old one and the fixed point Bw q / (Aw + |q|) = u / (1 + |u| / Bw), both in
+[-Bw, Bw]. Hence, for any error and any control period,
 
 * |wc - wd| <= Bw (so |wc| <= |wd| + Bw), and |vc - vd cos eth| <= B, as in the paper;
 * ws is a state: an error jump changes the *rate* of ws, not ws, so wc moves by at
-  most (1 - exp(-(Aw + |u|) dt)) 2 Bw in the period after the jump;
-* near zero error the fixed point is (Bw / Aw) u: with Bw = Aw (the default) the law
-  is eq 11 seen through a first-order lag of time constant ~1/Aw.
+  most (1 - exp(-Aw (1 + |u| / Bw) dt)) 2 Bw in the period after the jump;
+* for |u| << Bw the fixed point is u: the law is eq 11 seen through a first-order lag
+  of time constant 1/Aw, whatever Bw; Bw only bounds it (and softens it near Bw).
 
 The stability argument (what carries over from the paper's eqs 12-16, what the lag
 costs: the linearised loop needs Aw k3 > k2 vd) is in docs/PAPER.md. The start-up
@@ -68,7 +69,7 @@ class NeuralBoundedParams:
         d: speed neuron lower bound D [m/s], > 0; must equal B (the stability proof).
         k2: lateral gain [rad/m^2] in the turn neuron's input u, > 0.
         k3: heading gain [rad/m] in u, > 0.
-        a_w: turn neuron decay rate Aw [1/s], > 0 (the loop needs Aw k3 > k2 vd).
+        a_w: turn neuron rate Aw [1/s], > 0: its lag is 1/Aw (the loop needs Aw k3 > k2 vd).
         b_w: turn bound Bw [rad/s], > 0: |wc - wd| <= Bw always.
         tau_s: start-up ramp time constant [s], >= 0 (0 = no ramp).
 
@@ -126,13 +127,14 @@ def neural_bounded_law(
     tau = p.tau_s
     r = 1.0 if tau <= 0.0 else -_expm1(-t_s / tau)
     vdr = r * vd
-    g = p.k2 * e_l + p.k3 * _sin(e_th)
-    u = vdr * g  # eq 11's correction: the turn neuron's input
-    if not _isfinite(u):  # |k2 eL| ~1e308: overflowed, but the neuron saturates anyway
-        u = 0.0 if vdr == 0.0 or g == 0.0 else math.copysign(_HUGE_INPUT, g)
+    a_w = p.a_w
     b_w = p.b_w
+    g = p.k2 * e_l + p.k3 * _sin(e_th)
+    q = vdr * g * (a_w / b_w)  # eq 11's correction, scaled: the turn neuron's input
+    if not _isfinite(q):  # |k2 eL| ~1e308: overflowed, but the neuron saturates anyway
+        q = 0.0 if vdr == 0.0 or g == 0.0 else math.copysign(_HUGE_INPUT, g)
     return (vs + vdr * _cos(e_th), r * wd + ws,
-            shunting_zoh(vs, e_d, p.a, p.b, p.d, dt), shunting_zoh(ws, u, p.a_w, b_w, b_w, dt))
+            shunting_zoh(vs, e_d, p.a, p.b, p.d, dt), shunting_zoh(ws, q, a_w, b_w, b_w, dt))
 
 
 def neural_bounded_step(

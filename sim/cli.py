@@ -1,4 +1,4 @@
-"""Subcommands owned by the simulator package: sim, simulate, paper, demo, plot.
+"""Subcommands owned by the simulator package: sim, simulate, paper, tune, demo, plot.
 
 Each lives in its own module, imported only when its command runs (matplotlib,
 for one, is imported only by the commands that draw).
@@ -13,6 +13,7 @@ _MODULES = {
     "sim": ".sim_cli",
     "simulate": ".offline",
     "paper": ".paper",
+    "tune": ".tune",
     "demo": ".demo",
     "plot": ".plot_cli",
 }

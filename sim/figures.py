@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 
 from neurotrack.closedloop import Trajectory
+from neurotrack.rover import RoverLimits
+from neurotrack.tuning import Scores, pareto_front
 
 INSTALL_HINT = "install the 'plot' extra: pip install neurotrack[plot]"
 
@@ -137,6 +139,42 @@ def comparison_figure(
     for ax in (ax_b, ax_c, ax_d):
         ax.legend(loc="best", fontsize=8)
     fig.suptitle(title)
+    return _save(fig, path)
+
+
+def tradeoff_figure(results: dict[str, tuple[Scores, int]], limits: RoverLimits, title: str,
+                    path: Path) -> Path:
+    """``neurotrack tune``'s plot: mean settle time against max |dv/dt| (A) and max
+    |dw/dt| (B), one point per gain set, each kind's Pareto front as a line, its best
+    set as a star, the rover's acceleration limits as dashed lines. Sets that leave a
+    run unsettled are left out (counted in the legend)."""
+    fig = _figure(12.0, 5.0)
+    axes = fig.subplots(1, 2, sharey=True)
+    panels = (("max_dv_dt", "max |dv/dt| of the command, from rest on [m/s²]",
+               limits.max_accel_mps2),
+              ("max_dw_dt", "max |dw/dt| of the command, from rest on [rad/s²]",
+               limits.max_yaw_accel_rad_s2))
+    for ax, (field, xlabel, limit) in zip(axes, panels, strict=True):
+        for kind, (scores, best) in results.items():
+            x, y = getattr(scores, field), scores.settle_s
+            ok = np.isfinite(y)
+            dots = ax.plot(x[ok], y[ok], ".", ms=4, alpha=0.35,
+                           label=f"{kind} ({int(np.sum(~ok))} of {scores.n} never settle)")
+            front = pareto_front(x, y)
+            ax.plot(x[front], y[front], "-", lw=1.2, color=dots[0].get_color())
+            if math.isfinite(y[best]):
+                ax.plot(x[best], y[best], "*", ms=14, color=dots[0].get_color(),
+                        markeredgecolor="black", label=f"{kind}: best")
+        if math.isfinite(limit):
+            ax.axvline(limit, ls="--", color="0.3", lw=1.0, label="rover limit")
+        ax.set_xscale("log")
+        ax.set_xlabel(xlabel)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("mean settle time [s] (|Pd - Pc| < band to the end)")
+    axes[0].set_title("A  settle time against velocity jumps", loc="left", fontweight="bold")
+    axes[1].set_title("B  ... against turn-rate jumps", loc="left", fontweight="bold")
+    axes[1].legend(loc="best", fontsize=7)
+    fig.suptitle(title, fontsize=9)
     return _save(fig, path)
 
 

@@ -60,6 +60,7 @@ def _assert_same_run(result: object, i: int, traj: object) -> None:
     assert result.rms_pos_error_m[i] == pytest.approx(m.rms_pos_error_m, abs=TOL)
     assert result.max_pos_error_m[i] == pytest.approx(m.max_pos_error_m, abs=TOL)
     assert result.v_cmd_0[i] == pytest.approx(m.v_cmd_0, abs=TOL)
+    assert result.w_cmd_0[i] == pytest.approx(m.w_cmd_0, abs=TOL)
     assert result.max_abs_v_cmd[i] == pytest.approx(m.max_abs_v_cmd, abs=TOL)
     assert result.max_abs_w_cmd[i] == pytest.approx(m.max_abs_w_cmd, abs=TOL)
     assert result.max_abs_dv_dt[i] == pytest.approx(m.max_abs_dv_dt, rel=TOL, abs=TOL)

@@ -139,3 +139,27 @@ def test_large_error_bounds_the_neural_speed_but_not_its_turn_rate(tmp_path: Pat
     assert backstepping["final_pos_error_m"] < 0.01
     for name in ("large_error_neural_limited", "large_error_backstepping_limited"):
         assert runs[name]["final_pos_error_m"] < 0.01
+
+
+def test_a_tuned_neural_gain_settles_the_lagged_circle_within_1_2x_backstepping_without_a_jump(
+    tmp_path: Path,
+) -> None:
+    """docs/PAPER.md "Settling" and docs/scenarios/settling.yaml (issue 13 item 4)."""
+    out = tmp_path / "settling.json"
+    assert simulate_main("simulate", [str(ROOT / "docs" / "scenarios" / "settling.yaml"),
+                                      "--json", str(out)]) == 0
+    runs = {rec["name"]: rec for rec in json.loads(out.read_text())}
+    fast = runs["settle_neural_fast"]
+    for baseline in ("settle_backstepping_paper", "settle_backstepping_fastest"):
+        assert fast["settle_time_s"] <= 1.2 * runs[baseline]["settle_time_s"], baseline
+    # No velocity jump: from rest on, v never changes faster than the rover's 1 m/s^2.
+    assert fast["v_jump_0"] / 0.01 <= 1.0
+    assert fast["max_abs_dv_dt"] <= 1.0
+    assert runs["settle_backstepping_paper"]["v_jump_0"] == pytest.approx(10.0)
+    # Within both of the rover's acceleration limits, the tuned sets still keep pace
+    # with the paper's backstepping.
+    for name in ("settle_neural_tuned", "settle_neural_bounded_tuned"):
+        rec = runs[name]
+        assert rec["max_abs_dv_dt"] <= 1.0, name
+        assert rec["max_abs_dw_dt"] <= 4.0, name
+        assert rec["settle_time_s"] <= 1.2 * runs["settle_backstepping_paper"]["settle_time_s"]

@@ -76,7 +76,7 @@ def _settled_on_line(tracker: NeuralBoundedTracker, steps: int) -> None:
 def test_a_lateral_jump_does_not_move_w_in_its_period_and_little_in_the_next() -> None:
     #   desired:  ------------>   jumps 0.5 m left   ^ .........>
     #   robot:    ------------>   stays              ------------>
-    p = NeuralBoundedParams(k2=5.0, k3=2.0, a_w=10.0, b_w=10.0, tau_s=0.0)
+    p = NeuralBoundedParams(k2=5.0, k3=2.0, a_w=10.0, b_w=4.0, tau_s=0.0)
     tracker = NeuralBoundedTracker(p)
     _settled_on_line(tracker, 100)
     at = DesiredState(1.0, 0.0, 0.0, 1.0, 0.0)
@@ -86,7 +86,8 @@ def test_a_lateral_jump_does_not_move_w_in_its_period_and_little_in_the_next() -
     second = tracker.step(Pose(1.02, 0.0, 0.0), DesiredState(1.02, 0.5, 0.0, 1.0, 0.0), DT)
     assert first.w == pytest.approx(before.w, abs=1e-12)  # ws(t_k) has not seen the jump
     u = 1.0 * 5.0 * 0.5  # the paper's step in w: k2 vd eL = 2.5 rad/s
-    bound = -math.expm1(-(p.a_w + u) * DT) * p.b_w * u / (p.a_w + u)
+    q = p.a_w / p.b_w * u  # the turn neuron's input
+    bound = -math.expm1(-(p.a_w + q) * DT) * u / (1.0 + u / p.b_w)
     assert abs(second.w - first.w) == pytest.approx(bound, rel=1e-9)
     assert bound < 0.1 * u
     paper = make_tracker("neural", k2=5.0, k3=2.0, tau_s=0.0)
@@ -153,7 +154,8 @@ def test_the_jacobian_is_the_derivative_of_the_error_dynamics(kind: str) -> None
         out = [wc * e_l - vc + vd * math.cos(e_th), -wc * e_d + vd * math.sin(e_th), wd - wc,
                -(p.a + abs(e_d)) * vs + p.b * e_d]
         if kind == "neural_bounded":
-            out.append(-(p.a_w + abs(u)) * x[4] + p.b_w * u)
+            q = p.a_w / p.b_w * u
+            out.append(-(p.a_w + abs(q)) * x[4] + p.b_w * q)
         return np.array(out)
 
     n = 5 if kind == "neural_bounded" else 4
