@@ -19,7 +19,8 @@ Rover/mode_guided.cpp), and deliberately no kinder:
 * Optional MAVLink 2 signing: unsigned or badly signed frames are dropped.
 
 Everything on the wire is NED; the plant is ENU; the conversion goes through
-:mod:`neurotrack.frames` and :mod:`neurotrack.geodesy` only. Time is the
+:mod:`neurotrack.frames` and :mod:`neurotrack.link.geodesy` (ArduPilot's own
+lat/lon conversion, so GLOBAL_POSITION_INT is where the autopilot would put it) only. Time is the
 injected simulator clock (simulated seconds). The link is driven from the event
 loop without blocking: ``loop.add_reader`` on the mavutil fd, draining
 ``recv_msg`` until it returns None. The rules themselves (how a setpoint is
@@ -42,7 +43,6 @@ from neurotrack.frames import (
     yaw_rate_enu_to_ned,
     yaw_rate_ned_to_enu,
 )
-from neurotrack.geodesy import check_latlon, enu_to_latlon
 from neurotrack.geometry import Command, wrap_angle
 from neurotrack.link.ardupilot import (
     AUTOPILOT_COMPONENT,
@@ -53,6 +53,7 @@ from neurotrack.link.ardupilot import (
     SELECTABLE_MODES,
 )
 from neurotrack.link.clock import Clock
+from neurotrack.link.geodesy import check_latlon, enu_to_latlon_e7, to_e7
 from neurotrack.link.urls import parse_link_url
 
 from .ardupilot_rules import (
@@ -346,7 +347,7 @@ class MavlinkVehicle:
                 return None
             cfg = self.config
             return mav.gps_global_origin_encode(
-                round(cfg.home_lat_deg * 1e7), round(cfg.home_lon_deg * 1e7),
+                to_e7(cfg.home_lat_deg), to_e7(cfg.home_lon_deg),
                 round(cfg.home_alt_m * 1000.0), int(now * 1e6),
             )
         m = self.plant.measure(now)
@@ -362,11 +363,11 @@ class MavlinkVehicle:
             return mav.local_position_ned_encode(
                 boot_ms, x_north, y_east, 0.0, v_north, v_east, 0.0
             )
-        lat, lon = enu_to_latlon(m.pose.x, m.pose.y, self.config.home_lat_deg,
-                                 self.config.home_lon_deg)
+        lat_e7, lon_e7 = enu_to_latlon_e7(m.pose.x, m.pose.y, self.config.home_lat_deg,
+                                          self.config.home_lon_deg)
         hdg_cdeg = round(math.degrees(yaw) * 100.0) % 36000
         return mav.global_position_int_encode(
-            boot_ms, round(lat * 1e7), round(lon * 1e7), round(self.config.home_alt_m * 1000.0),
+            boot_ms, lat_e7, lon_e7, round(self.config.home_alt_m * 1000.0),
             0, round(v_north * 100.0), round(v_east * 100.0), 0, hdg_cdeg,
         )
 

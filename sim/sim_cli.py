@@ -17,9 +17,9 @@ import signal
 import sys
 from pathlib import Path
 
-from neurotrack.geodesy import check_latlon
 from neurotrack.geometry import Pose
 from neurotrack.link.ardupilot import SELECTABLE_MODES
+from neurotrack.link.geodesy import check_latlon
 from neurotrack.link.signing import read_signing_key
 from neurotrack.link.urls import LinkUrlError, parse_link_url
 from neurotrack.rover import RoverLimits, RoverParams

@@ -13,6 +13,8 @@ drift into two copies that disagree:
   serial devices, ``can:``, ``memory:``; docs/LINKS.md), parsed once into a ``LinkUrl``.
 * :mod:`.ardupilot`: ArduPilot Rover's facts: identities, the mode table (pymavlink's),
   GUIDED, the setpoint frame and type mask, and the stream-rate rule.
+* :mod:`.geodesy`: latitude/longitude <-> local metres as ArduPilot's EKF frame has
+  them (a sphere, in degE7 integers), for global mission items and GLOBAL_POSITION_INT.
 
 Rules (``tests/unit/test_layering.py``): this package may do I/O (key files,
 clocks) and import pymavlink, python-can and cantools; it never imports

@@ -3,8 +3,9 @@
 A :class:`Mission` keeps the items exactly as they were uploaded (for download)
 next to what the daemon drives: the NAV_WAYPOINT items converted to local ENU
 metres at upload time (local MAV_FRAME_LOCAL_NED items through
-``neurotrack.frames``, global ones through ``neurotrack.geodesy`` around the
-autopilot's GPS_GLOBAL_ORIGIN). An ArduPilot-style home item (seq 0, global
+``neurotrack.frames``, global ones through ``neurotrack.link.geodesy``, ArduPilot's
+own conversion, around the autopilot's GPS_GLOBAL_ORIGIN, so a waypoint is where the
+autopilot's local frame puts it). An ArduPilot-style home item (seq 0, global
 frame, NAV_WAYPOINT) is kept but never driven, and needs no origin.
 
 The checks an item must pass (:func:`check_item`) live here too, shared by the
@@ -25,7 +26,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from neurotrack.frames import xy_ned_to_enu
-from neurotrack.geodesy import latlon_to_enu
+from neurotrack.link.geodesy import latlon_to_enu
 
 from ..transports.base import GlobalOrigin
 from .protocol import (

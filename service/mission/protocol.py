@@ -79,8 +79,8 @@ RESULT_OPERATION_CANCELLED = mavlink2.MAV_MISSION_OPERATION_CANCELLED  # 15
 #: The most items one mission may hold (answered with MAV_MISSION_NO_SPACE beyond).
 MAX_ITEMS = 2000
 #: The farthest a waypoint may lie from the local origin [m]; farther is refused.
-#: The tangent-plane conversion of neurotrack.geodesy is accurate to well under a
-#: centimetre per kilometre over this range, and no rover mission needs more.
+#: The conversion (neurotrack.link.geodesy) is the autopilot's own, so any range is
+#: exact in its frame; the limit keeps paths buildable, and no rover mission needs more.
 MAX_RANGE_M = 10_000.0
 
 # --- timeouts of the MAVLink mission guide ------------------------------------------------

@@ -27,7 +27,7 @@ from neurotrack.service.mission.files import read_waypoint_file
 from neurotrack.service.mission.model import Mission
 from neurotrack.service.mission.store import MissionStore
 
-from neurotrack.geodesy import latlon_to_enu
+from neurotrack.link.geodesy import latlon_to_enu
 
 pytestmark = pytest.mark.sitl
 

@@ -203,7 +203,8 @@ def test_global_items_are_converted_around_the_origin(tmp_path: Path) -> None:
     assert mission.waypoint_seqs == (1,)  # home is stored, not driven
     (x, y), = mission.waypoints_enu
     assert x == pytest.approx(0.0, abs=1e-6)
-    assert y == pytest.approx(10.007, abs=0.01)  # 9e-5 deg of latitude
+    # 9e-5 deg of latitude, on ArduPilot's sphere (a WGS-84 plane said 10.007 m here)
+    assert y == pytest.approx(900 * 0.011131884502145034, abs=1e-9)
     assert mission.origin_lat_deg == ORIGIN.lat_deg
     assert mission.start_seq == 1
 
