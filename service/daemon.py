@@ -32,6 +32,8 @@ import math
 import time
 from concurrent.futures import ThreadPoolExecutor
 from functools import partial
+from pathlib import Path
+from typing import Any
 
 from neurotrack.controllers import make_tracker
 from neurotrack.geometry import STOP
@@ -47,6 +49,7 @@ from .control.scheduler import LoopStats, TickTiming, run_fixed_rate
 from .control.tick import ControlLoop, ControlSurface, TickRecord
 from .errors import InitializationError
 from .mavlink.link import MavlinkLink, MavMessage
+from .mavlink.replay import ReplayWindow, window_for, write_snapshot
 from .mavlink.telemetry import StatusSnapshot, Telemetry
 from .mavlink.transport import MavlinkTransport
 from .mission.model import Mission
@@ -68,6 +71,9 @@ from .transports.registry import make_transport
 _log = logging.getLogger("neurotrack.daemon")
 
 MISSION_POLL_HZ = 20.0
+#: How often the signing replay window is saved when it changed [s]. The MAVLink
+#: signing spec asks for at least once a minute and at shutdown.
+SIGNING_SAVE_PERIOD_S = 10.0
 STATUS_PERIOD_S = 1.0  # real seconds between STATUS= updates
 SHUTDOWN_STOP_SETPOINTS = 5  # zero setpoints sent on the way out
 SHUTDOWN_STOP_PERIOD_S = 0.02  # real seconds between them
@@ -209,7 +215,19 @@ class Daemon:
             return None  # no MAVLink link (CAN): nowhere to publish
         return Telemetry(self.links, rate_hz=self.config.link.telemetry_rate_hz)
 
+    @property
+    def replay_window(self) -> ReplayWindow | None:
+        """The signing key's replay window, shared by both links (None without a key)."""
+        key = self.config.signing_key
+        return None if key is None else window_for(key)
+
+    def _signing_path(self) -> Path:
+        return self.config.storage.state_dir / "signing.json"
+
     async def _open(self) -> None:
+        window = self.replay_window
+        if window is not None and window.load(self._signing_path()):
+            _log.info("event=signing_state_restored path=%s", self._signing_path())
         self.missions = self._make_mission_server()
         _log.info("event=opening link=%s", self.config.link.url)
         await self.transport.open()
@@ -236,6 +254,7 @@ class Daemon:
                 await self.transport.close()
         if self.runlog is not None:
             self.runlog.close()
+        self._save_signing()
         self._checker.shutdown(wait=False, cancel_futures=True)
         self.notifier.close()
 
@@ -279,6 +298,8 @@ class Daemon:
         async with asyncio.TaskGroup() as group:
             tasks = [group.create_task(self._receive(stop)),
                      group.create_task(self._poll_missions(stop))]
+            if self.replay_window is not None:
+                tasks.append(group.create_task(self._persist_signing(stop)))
             if self.config.link.auto_engage:
                 tasks.append(group.create_task(self._engage_loop(stop)))
             await run_fixed_rate(self.clock, self.config.loop.rate_hz, self._tick, stop,
@@ -351,6 +372,27 @@ class Daemon:
                   mission.start_index, self.control.state.name.lower())
         if waypoints:
             self._engage_wanted.set()
+
+    def _save_signing(self, data: dict[str, Any] | None = None) -> None:
+        window = self.replay_window
+        if data is None:
+            if window is None or not window.changed:
+                return
+            data = window.snapshot()
+        try:
+            self._signing_path().parent.mkdir(parents=True, exist_ok=True)
+            write_snapshot(self._signing_path(), data)
+        except OSError as exc:  # a full disk: replays after a restart are the risk, not steering
+            self._limited.log(logging.ERROR, "signing_save_failed", "error=%r", str(exc))
+
+    async def _persist_signing(self, stop: asyncio.Event) -> None:
+        """Save the replay window every SIGNING_SAVE_PERIOD_S if it changed: the
+        snapshot is taken on the loop, the file written (fsync) in a thread."""
+        window = self.replay_window
+        while window is not None and not stop.is_set():
+            await asyncio.sleep(SIGNING_SAVE_PERIOD_S)
+            if window.changed:
+                await asyncio.to_thread(self._save_signing, window.snapshot())
 
     async def _poll_missions(self, stop: asyncio.Event) -> None:
         period = 1.0 / MISSION_POLL_HZ

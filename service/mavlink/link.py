@@ -9,9 +9,11 @@ parsed by pymavlink's MAVLink 2 parser and handed, on the event loop, to every
 registered handler. Nothing here blocks the loop and nothing here reads a socket
 from a thread.
 
-Signing (MAVLink 2, pymavlink's implementation): with a 32-byte key every frame we
-send is signed, and a received frame reaches the handlers only if its signature
-checks out (key, link-id/timestamp replay window). The only ids that may arrive
+Signing (MAVLink 2): with a 32-byte key every frame we send is signed, and a
+received frame reaches the handlers only if its signature checks out and it is no
+replay: :mod:`.replay` checks the signature before the timestamp (pymavlink's own
+check records the timestamp first, so forged frames could lock a sender out) in
+one replay window per key shared by every link of the process. The only ids that may arrive
 unsigned are those in :data:`UNSIGNED_ALLOWED_IDS` (RADIO_STATUS: telemetry radios
 inject it and cannot sign; it carries no command and we act on none of it).
 Heartbeats, poses, commands and mission traffic must be signed. Everything refused
@@ -38,6 +40,7 @@ from neurotrack.link.ardupilot import COMPANION_COMPONENT
 from neurotrack.link.urls import LinkUrl, parse_link_url
 
 from ..transports.base import TransportError
+from .replay import ReplayWindow, window_for
 from .wire import Wire, make_wire
 
 __all__ = [
@@ -57,7 +60,19 @@ MessageHandler = Callable[[MavMessage, "MavlinkLink"], None]
 UNSIGNED_ALLOWED_IDS: frozenset[int] = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS})
 
 SIGNING_KEY_LEN = 32
-_SIGNING_EPOCH_S = 1420070400  # 2015-01-01T00:00:00Z, the MAVLink signing epoch
+
+
+class _MAVLink(mavlink2.MAVLink):  # type: ignore[misc]  # pymavlink ships no type hints
+    """pymavlink's parser with the signature checked by a :class:`ReplayWindow`."""
+
+    replay: ReplayWindow | None = None
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        window = self.replay
+        if window is None or not window.verify(msgbuf, srcSystem, srcComponent):
+            return False
+        self.signing.timestamp = max(self.signing.timestamp, window.timestamp)
+        return True
 _link_ids = itertools.count(1)
 
 
@@ -123,7 +138,7 @@ class MavlinkLink:
                 f"link {name!r}: heartbeat_rate_hz must be >= 0, got {heartbeat_rate_hz}"
             )
         self.counters: Counter[str] = Counter()
-        self.mav: Any = mavlink2.MAVLink(_WireFile(self), source_system, source_component)
+        self.mav: Any = _MAVLink(_WireFile(self), source_system, source_component)
         self.mav.robust_parsing = True
         self._signing_key = signing_key
         if signing_key is not None:
@@ -214,7 +229,12 @@ class MavlinkLink:
         if self._state != "open":
             self.counters["send_while_closed"] += 1
             return
+        replay = self.mav.replay
+        if replay is not None:  # never behind what any link of this key has seen or sent
+            self.mav.signing.timestamp = max(self.mav.signing.timestamp, replay.timestamp)
         self.mav.send(msg)
+        if replay is not None:
+            replay.note_sent(self.mav.signing.timestamp)
         self.counters["messages_sent"] += 1
 
     def send_heartbeat(self) -> None:
@@ -250,8 +270,9 @@ class MavlinkLink:
         signing.sign_outgoing = True
         signing.allow_unsigned_callback = _allow_unsigned
         signing.link_id = next(_link_ids) % 256
-        # 10 us units since 2015; must move forward across restarts (replay window).
-        signing.timestamp = int((max(time.time(), _SIGNING_EPOCH_S) - _SIGNING_EPOCH_S) * 1e5)
+        # 10 us units since 2015; moves forward across links and restarts (.replay).
+        self.mav.replay = window_for(key)
+        signing.timestamp = self.mav.replay.timestamp
 
     def _write_frame(self, frame: bytes) -> None:
         if self._wire is None:
