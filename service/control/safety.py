@@ -245,7 +245,9 @@ class SafetyMonitor:
         if status is None:
             return "no vehicle status yet"
         if now - status.stamp_s > self.params.vehicle_timeout_s:
-            return f"vehicle silent for {now - status.stamp_s:.1f} s"
+            # A fixed text: with the age in it, every tick was a new reason, so a new
+            # state event and STATUSTEXT 10 times a second (NT_VAGE carries the age).
+            return f"vehicle silent for more than {self.params.vehicle_timeout_s:g} s"
         if not status.guided:
             return f"vehicle in {status.mode_name}, not GUIDED"
         if not status.armed:

@@ -211,7 +211,21 @@ def test_a_silent_vehicle_means_idle() -> None:
     rig.pose()
     assert rig.tick(Command(1.0, 0.0)) == STOP
     assert rig.safety.state is State.IDLE
-    assert "vehicle silent" in (rig.safety.reason or "")
+    assert rig.safety.reason == f"vehicle silent for more than {PARAMS.vehicle_timeout_s:g} s"
+
+
+def test_a_vehicle_staying_silent_is_one_transition_not_one_per_tick() -> None:
+    rig = Rig()
+    rig.tracking()
+    rig.clock.advance(PARAMS.vehicle_timeout_s + 0.1)
+    rig.safety.drain_transitions()
+    for _ in range(50):  # a second of ticks while the vehicle stays silent
+        rig.clock.advance(0.02)
+        rig.pose()
+        rig.tick(Command(1.0, 0.0))
+    changes = rig.safety.drain_transitions()
+    assert [(t.new, t.reason) for t in changes] == [
+        (State.IDLE, f"vehicle silent for more than {PARAMS.vehicle_timeout_s:g} s")]
 
 
 def _drive_to_rest(rig: Rig) -> None:
