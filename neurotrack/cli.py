@@ -6,13 +6,19 @@ it is run, by name from the table below (the lazy-table pattern of python-can's
 nor the simulator, and ``neurotrack run`` on a rover never imports matplotlib,
 cantools or the simulator.
 
-    run, upload, mission, status        -> neurotrack.service.cli
+    run, upload, mission, status           -> neurotrack.service.cli
     sim, simulate, paper, tune, demo, plot -> neurotrack.sim.cli
+
+Whatever the subcommand, Ctrl-C ends it with exit status 130 and one line, not a
+KeyboardInterrupt traceback, and a closed pipe (``neurotrack -h | head -2``) ends it
+quietly with 141, as a process killed by SIGPIPE would (Python ignores SIGPIPE, so
+without this the write raises BrokenPipeError).
 """
 
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -20,8 +26,10 @@ from collections.abc import Callable, Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("neurotrack.service.cli", "run the companion daemon (usually under systemd)"),
     "upload": ("neurotrack.service.cli", "upload a waypoint file to the daemon and verify it"),
-    "mission": ("neurotrack.service.cli", "download or clear the daemon's mission"),
-    "status": ("neurotrack.service.cli", "show the daemon's state, tracking error and counters"),
+    "mission": ("neurotrack.service.cli",
+                "download, clear or set-current: the daemon's mission"),
+    "status": ("neurotrack.service.cli",
+               "the daemon and its vehicle: state and reason, mode, position, item, links"),
     "sim": ("neurotrack.sim.cli", "run the SITL rover (MAVLink and/or CAN)"),
     "simulate": ("neurotrack.sim.cli", "run a scenario file offline and print its metrics"),
     "paper": ("neurotrack.sim.cli", "reproduce the paper's section 3 (figures + metrics)"),
@@ -39,9 +47,40 @@ def _usage() -> str:
     return "\n".join(lines)
 
 
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a Ctrl-C
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``neurotrack`` console script; returns the exit status."""
     args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        try:
+            status = _dispatch(args)
+        except SystemExit as exc:  # argparse's --help and usage errors end this way
+            status = _exit_status(exc.code)
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return status
+    except KeyboardInterrupt:
+        print(f"\nneurotrack {args[0] if args else ''}: interrupted".rstrip(), file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # The reader went away (`| head`). Point stdout at /dev/null so the final
+        # flush at exit cannot raise again, and end as SIGPIPE would have.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return EXIT_BROKEN_PIPE
+
+
+def _exit_status(code: object) -> int:
+    if code is None or isinstance(code, int):
+        return code or 0
+    print(code, file=sys.stderr)  # sys.exit("message"): Python prints it and exits 1
+    return 1
+
+
+def _dispatch(args: list[str]) -> int:
     if not args or args[0] in {"-h", "--help", "help"}:
         print(_usage())
         return 0 if args else 2

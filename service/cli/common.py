@@ -59,8 +59,8 @@ def add_link_arguments(parser: argparse.ArgumentParser, *, timeout_s: float,
     """
     group = parser.add_argument_group("reaching the daemon")
     group.add_argument("--to", default=DEFAULT_TO, metavar="URL",
-                       help=f"the daemon's ground-station endpoint, as pymavlink and MAVProxy "
-                            f"spell it (default {DEFAULT_TO})")
+                       help=f"the daemon's ground-station endpoint, a link URL as pymavlink "
+                            f"and MAVProxy spell it (docs/LINKS.md; default {DEFAULT_TO})")
     group.add_argument("--target", default=parse_target(DEFAULT_TARGET), type=parse_target,
                        metavar="SYS/COMP",
                        help=f"the daemon's MAVLink system/component ids (default {DEFAULT_TARGET})")

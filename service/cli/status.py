@@ -31,12 +31,12 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from neurotrack.link.ardupilot import mode_name
 from neurotrack.link.signing import read_signing_key
 
 from ..mavlink.link import MavlinkLink, MavlinkLinkError, MavMessage
 from ..mavlink.statustext import StatustextAssembler
 from ..mavlink.telemetry import CMD_REQUEST_MESSAGE, MSG_ID_STATUSTEXT, NAMES, STATE_NAMES
-from ..mavlink.transport import ROVER_MODES
 from .common import CLIENT_IDS, add_link_arguments
 
 STALE_AFTER_S = 3.0  # silence from the daemon after which nothing it said is current
@@ -191,7 +191,7 @@ class DaemonStatus:
         return {
             "stale": False, "state": self.state(), "reason": self.reason(),
             "engaged": None if engaged is None else engaged >= 0.5,
-            "mode": None if mode is None else ROVER_MODES.get(round(mode), f"MODE_{mode:g}"),
+            "mode": None if mode is None else mode_name(round(mode)),
             "mode_number": _int(mode), "armed": None if armed is None else armed >= 0.5,
             "vehicle_age_s": self.value("NT_VAGE"), "vehicle_stale": armed is None,
             "x_m": self.value("NT_X"), "y_m": self.value("NT_Y"),

@@ -17,6 +17,7 @@ daemon's mission server at 1/191.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -38,9 +39,8 @@ from ..mission.client import (
 from ..mission.files import FORMATS, WaypointFileError, read_waypoint_file, write_waypoint_file
 from ..mission.model import MissionItem
 from ..mission.protocol import TransferTimeouts, wire_key
+from .common import CLIENT_IDS, add_link_arguments
 
-DEFAULT_TO = "udpout:127.0.0.1:14560"
-CLIENT_IDS = (255, 190)
 EXIT_OK, EXIT_PROTOCOL, EXIT_USAGE = 0, 1, 2
 
 
@@ -72,15 +72,8 @@ def main(command: str, argv: list[str]) -> int:
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--to", default=DEFAULT_TO, metavar="URL",
-                        help=f"the daemon's MAVLink endpoint, a link URL (docs/LINKS.md; "
-                        f"default {DEFAULT_TO})")
-    parser.add_argument("--signing-key", type=Path, metavar="FILE",
-                        help="MAVLink 2 signing key: 64 hex characters or 32 raw bytes")
-    parser.add_argument("--target", default="1/191", metavar="SYS/COMP",
-                        help="the mission server's ids (default 1/191)")
-    parser.add_argument("--timeout-s", type=float, default=1.5, metavar="S",
-                        help="wait for each reply [s] (default 1.5, the mission guide's)")
+    add_link_arguments(parser, timeout_s=1.5,
+                       timeout_help="wait this long for each reply [s] (the mission guide's)")
     parser.add_argument("--retries", type=int, default=5, metavar="N",
                         help="re-send a message this many times before giving up (default 5)")
 
@@ -133,10 +126,15 @@ def _upload(args: argparse.Namespace) -> int:
         return EXIT_PROTOCOL
     driven = sum(not it.is_home for it in items)
     home = " + home" if any(it.is_home for it in items) else ""
-    print(f"uploaded {args.file}: {driven} waypoints{home} ({len(items)} items) to "
-          f"{args.to} in {elapsed:.2f} s, verified by download "
-          f"({outcome.resends + back.resends} resends)")
+    print(f"uploaded {args.file}: {_count(driven, 'waypoint')}{home} "
+          f"({_count(len(items), 'item')}) to {args.to} in {elapsed:.2f} s, verified by "
+          f"download ({_count(outcome.resends + back.resends, 'resend')})")
     return EXIT_OK
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 waypoint``, ``2 waypoints``."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def _download(args: argparse.Namespace) -> int:
@@ -149,7 +147,7 @@ def _download(args: argparse.Namespace) -> int:
     if args.output is not None:
         for warning in write_waypoint_file(args.output, outcome.items, args.format):
             print(f"warning: {warning}", file=sys.stderr)
-        print(f"wrote {len(outcome.items)} items to {args.output}")
+        print(f"wrote {_count(len(outcome.items), 'item')} to {args.output}")
     return EXIT_OK
 
 
@@ -199,21 +197,12 @@ def describe(items: Sequence[MissionItem]) -> str:
     return "\n".join(lines)
 
 
-def _parse_target(text: str) -> tuple[int, int]:
-    try:
-        sysid, compid = (int(part) for part in text.split("/"))
-    except ValueError:
-        raise UsageError(f"--target must be SYS/COMP, got {text!r}") from None
-    if not (1 <= sysid <= 255 and 0 <= compid <= 255):
-        raise UsageError(f"--target ids out of range: {text!r}")
-    return sysid, compid
-
-
 class _Connection:
     """A pymavlink connection as the client (255/190), signed if asked."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        self.target = _parse_target(args.target)
+        self.target: tuple[int, int] = args.target
+        self.url: str = args.to
         try:
             self.timeouts = TransferTimeouts(
                 default_s=args.timeout_s, item_s=min(0.25, args.timeout_s), retries=args.retries)
@@ -250,8 +239,20 @@ class _Connection:
         return {"send": send, "clock": time.monotonic, "own_ids": CLIENT_IDS,
                 "target": self.target, "timeouts": self.timeouts}
 
+    def no_answer(self) -> str:
+        """What to say when the daemon never answers."""
+        return (f"no answer from {self.target[0]}/{self.target[1]} at {self.url}: is the "
+                "daemon running and is its ground-station endpoint this one?")
+
     def run(self, transfer: MissionTransfer) -> TransferOutcome:
-        return run_transfer(self.conn, transfer)
+        """Run ``transfer``; says so at once on stderr if its first message goes unanswered."""
+        def warn() -> None:
+            print(f"{self.no_answer()} (still trying)", file=sys.stderr, flush=True)
+
+        outcome = run_transfer(self.conn, transfer, on_unanswered=warn)
+        if not outcome.ok and transfer.unanswered:
+            return dataclasses.replace(outcome, reason=self.no_answer())
+        return outcome
 
     def set_current(self, seq: int) -> tuple[bool, str]:
         """MISSION_SET_CURRENT, resent until MISSION_CURRENT comes back (bounded)."""
@@ -270,4 +271,4 @@ class _Connection:
                     return False, f"{refusal}; the mission stays at item {msg.seq}"
                 else:  # the home item maps to the first waypoint
                     return True, f"mission starts at item {msg.seq}"
-        return False, f"timeout: no MISSION_CURRENT from {self.target[0]}/{self.target[1]}"
+        return False, self.no_answer()

@@ -93,6 +93,12 @@ class MissionTransfer:
         self._retries_left = self.timeouts.retries
         self._resends = 0
         self._wait_s = self.timeouts.default_s
+        self.heard_target = False  # anything at all came from the server
+
+    @property
+    def unanswered(self) -> bool:
+        """True once a message had to be re-sent and the server has never been heard."""
+        return self._resends > 0 and not self.heard_target
 
     @property
     def done(self) -> bool:
@@ -107,6 +113,7 @@ class MissionTransfer:
         """Take one received message; ignored unless from the server and for us."""
         if self.done or (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
             return
+        self.heard_target = True
         if msg.get_type() == "STATUSTEXT":
             self._note(msg)
             return
@@ -149,9 +156,14 @@ class MissionTransfer:
         """End the transfer with the server's MISSION_ACK."""
         if msg.type == RESULT_ACCEPTED:
             self._succeed()
-        else:
-            note = f": {' '.join(self.notes)}" if self.notes else ""
-            self._fail(f"{result_name(msg.type)}{note}", result=int(msg.type))
+            return
+        name = result_name(msg.type)
+        # Our server says why in a STATUSTEXT "mission denied: <why>" before the ACK:
+        # keep the why, not a second spelling of the result's name.
+        prefix = f"mission {name.removeprefix('MAV_MISSION_').lower()}: "
+        notes = [note.removeprefix(prefix) for note in self.notes]
+        why = f": {' '.join(notes)}" if notes else ""
+        self._fail(f"{name}{why}", result=int(msg.type))
 
     def _succeed(self, items: tuple[MissionItem, ...] = ()) -> None:
         self.outcome = TransferOutcome(True, "accepted", RESULT_ACCEPTED, items, self._resends)
@@ -271,22 +283,28 @@ class ClearTransfer(MissionTransfer):
 
 
 def run_transfer(conn: object, transfer: MissionTransfer, *, poll_s: float = 0.02,
-                 clock: Callable[[], float] = time.monotonic) -> TransferOutcome:
+                 clock: Callable[[], float] = time.monotonic,
+                 on_unanswered: Callable[[], None] | None = None) -> TransferOutcome:
     """Run a transfer to its end over a pymavlink connection (blocking).
 
     ``transfer`` must have been built with ``send=conn.mav.send`` and the same
     clock. The loop is bounded: every step of the transfer is bounded by its
-    retries, and a hard deadline backs that up.
+    retries, and a hard deadline backs that up. ``on_unanswered`` is called once,
+    at the first timeout, if nothing has been heard from the server by then.
     """
     t = transfer.timeouts
     hard_deadline = clock() + (t.retries + 1) * t.default_s * (2 + _size_hint(transfer))
     transfer.start()
+    warned = False
     while transfer.outcome is None:
         msg = conn.recv_match(blocking=True, timeout=poll_s)  # type: ignore[attr-defined]
         if msg is not None:
             transfer.handle(msg)
         now = clock()
         transfer.poll(now)
+        if on_unanswered is not None and not warned and transfer.unanswered:
+            warned = True
+            on_unanswered()
         if transfer.outcome is None and now > hard_deadline:
             transfer.abort("timeout: the transfer did not finish in time")
     assert transfer.outcome is not None

@@ -373,6 +373,8 @@ def test_cli_main_reports_usage_errors_with_status_2(capsys: pytest.CaptureFixtu
     assert upload_cli.main("upload", []) == 2
     assert upload_cli.main("mission", ["fly"]) == 2
     assert upload_cli.main("upload", ["x.yaml", "--target", "one"]) == 2
+    assert "--target: want SYS/COMP, e.g. 1/191, got 'one'" in capsys.readouterr().err
+    assert upload_cli.main("upload", ["x.yaml"]) == 2
     assert "x.yaml" in capsys.readouterr().err
 
 
@@ -388,7 +390,7 @@ def test_signed_daemon_takes_signed_uploads_and_ignores_unsigned_clients(tmp_pat
         status, _, err = daemon.cli("mission", "clear", "--timeout-s", "0.3", "--retries", "1",
                                     signed=False)
         assert status == 1
-        assert "timeout" in err
+        assert "no answer from 1/191" in err
         assert not daemon.stored().is_empty  # the unsigned clear was never acted on
     finally:
         daemon.stop()

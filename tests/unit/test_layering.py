@@ -56,8 +56,9 @@ def test_core_module_does_no_io_and_imports_neither_service_nor_sim(path: Path) 
     imported = {name.split(".")[0] for name in _imports(path)}
     full = _imports(path)
     if path.name in {"cli.py", "__main__.py"}:
-        # The dispatcher reads argv and imports subcommands by string at run time.
-        imported -= {"sys", "importlib"}
+        # The dispatcher reads argv, imports subcommands by string at run time and
+        # points stdout at /dev/null when the reader of a pipe has gone.
+        imported -= {"sys", "importlib", "os"}  # os: dup2 onto a closed pipe
     assert not (imported & CORE_FORBIDDEN), f"{path.name} imports {imported & CORE_FORBIDDEN}"
     assert not any(n.startswith(("neurotrack.service", "neurotrack.sim")) for n in full)
 

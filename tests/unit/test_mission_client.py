@@ -183,6 +183,27 @@ def test_client_gives_up_after_five_resends_when_nobody_answers(tmp_path: Path) 
     assert 6 * 1.5 <= net.now < 6 * 1.5 + 0.2
 
 
+def test_client_knows_at_the_first_timeout_that_nobody_has_answered(tmp_path: Path) -> None:
+    net = Net(tmp_path, server=False)
+    transfer = UploadTransfer(local_items([(1.0, 1.0)]), **net.kw())
+    net.transfer = transfer
+    transfer.start()
+    net.settle(1.4)
+    assert not transfer.unanswered  # still within the first wait
+    net.settle(0.2)
+    assert transfer.unanswered  # 1.5 s: the first resend, nothing ever heard
+
+
+def test_a_server_that_answered_is_not_called_silent_after_a_lost_reply(tmp_path: Path) -> None:
+    net = Net(tmp_path)
+    transfer = UploadTransfer(local_items([(1.0, 1.0), (2.0, 2.0)]), **net.kw())
+    net.drop_client_after = 2  # COUNT and item 0 get through, then nothing
+    outcome = net.run(transfer)
+    assert not outcome.ok
+    assert transfer.heard_target
+    assert not transfer.unanswered
+
+
 def test_server_refusal_is_reported_with_its_result_and_reason(tmp_path: Path) -> None:
     net = Net(tmp_path, origin=None)
     outcome = net.run(UploadTransfer(global_items(), **net.kw()))
@@ -190,6 +211,9 @@ def test_server_refusal_is_reported_with_its_result_and_reason(tmp_path: Path) -
     assert outcome.result == mav.MAV_MISSION_DENIED
     assert "MAV_MISSION_DENIED" in outcome.reason
     assert "GPS_GLOBAL_ORIGIN" in outcome.reason
+    # the server's STATUSTEXT starts "mission denied: "; the reason says it once
+    assert outcome.reason.startswith("MAV_MISSION_DENIED: item 1 is global")
+    assert "mission denied" not in outcome.reason
 
 
 def test_download_reads_mavproxy_scaled_local_items_in_metres(tmp_path: Path) -> None:
@@ -291,9 +315,9 @@ def test_cli_refuses_bad_timeouts_and_targets_before_any_io(
     mission = tmp_path / "m.csv"
     mission.write_text("x,y\n1,2\n")
     assert upload_cli.main("upload", [str(mission), "--timeout-s", "0"]) == 2
-    assert "--timeout-s must be > 0 s" in capsys.readouterr().err
+    assert "--timeout-s: want a number of seconds > 0, got '0'" in capsys.readouterr().err
     assert upload_cli.main("mission", ["clear", "--target", "1/999"]) == 2
-    assert "out of range" in capsys.readouterr().err
+    assert "the component id 0..255" in capsys.readouterr().err
     assert upload_cli.main("mission", ["download", "--retries", "-1"]) == 2
     assert "--retries must be >= 0" in capsys.readouterr().err
 
