@@ -1,0 +1,90 @@
+"""Issue 8's acceptance on the real autopilot: missions flown with the stock config.
+
+The daemon runs with the stock ``deploy/neurotrack.yaml`` (only the link URLs and
+the state folder changed), the mission goes up with ``neurotrack upload`` and the
+operator engages from a ground station (GUIDED, then arm). Verdicts come from
+ArduPilot's own reports on the observer's link: SIMSTATE (the simulator's true
+position) and, for the lat/lon mission, GLOBAL_POSITION_INT (where ArduPilot
+itself says the rover is).
+
+Acceptance (issue 8): every waypoint passed within 0.3 m, the stop within 0.3 m of
+the last one, cross-track RMS at most half of ArduPilot's own AUTO on the same
+mission, on both models.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from .conftest import SPEEDUP
+from .flights import Flight, fly_auto, fly_daemon
+from .judge import waypoints_passed_in_order
+from .missions import OCTAGON, SQUARE
+from .procs import MODELS, ArduPilotDist
+
+pytestmark = pytest.mark.timeout(900)
+
+STOCK_CRUISE_MPS = 0.8
+PASS_M = 0.3
+STREAM_RATE_DENIED = pytest.mark.xfail(
+    strict=True, raises=AssertionError,
+    reason="issue 8 item 2: the stock link.stream_rate_hz 50 is DENIED by ArduPilot "
+           "(fastest 40 Hz at SCHED_LOOP_RATE 50) and the daemon does not step down")
+
+
+def _explain(flight: Flight) -> str:
+    metrics = flight.metrics()
+    return (f"{flight.label} on {flight.model}: finished={flight.finished} {metrics}\n"
+            f"daemon journal (tail):\n{flight.daemon_log[-2500:]}")
+
+
+@STREAM_RATE_DENIED
+@pytest.mark.parametrize("model", MODELS)
+def test_stock_config_passes_every_waypoint_of_the_square_and_stops_on_the_last(
+        ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
+    flight = fly_daemon(ardupilot, tmp_path, model=model, speedup=SPEEDUP, mission=SQUARE,
+                        cruise_mps=STOCK_CRUISE_MPS)
+    metrics = flight.metrics()
+    assert metrics is not None, _explain(flight)
+    assert flight.finished, _explain(flight)
+    assert metrics.waypoints_passed == len(SQUARE.waypoints_enu), _explain(flight)
+    assert metrics.worst_waypoint_miss_m <= PASS_M, _explain(flight)
+    assert metrics.stop_distance_m <= PASS_M, _explain(flight)
+
+
+@STREAM_RATE_DENIED
+@pytest.mark.parametrize("model", MODELS)
+def test_stock_config_passes_every_lat_lon_waypoint_where_ardupilot_puts_it(
+        ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
+    """The octagon's eight waypoints as lat/lon, judged by GLOBAL_POSITION_INT: the
+    daemon must drive to the point that ArduPilot's own frame calls each waypoint."""
+    flight = fly_daemon(ardupilot, tmp_path, model=model, speedup=SPEEDUP, mission=OCTAGON,
+                        cruise_mps=STOCK_CRUISE_MPS)
+    assert flight.finished, _explain(flight)
+    fused = [s for s in flight.observer.fused_track() if flight.engage_s is not None
+             and s.t_s >= flight.engage_s]
+    passed = waypoints_passed_in_order(fused, OCTAGON.waypoints_enu, PASS_M)
+    assert passed == len(OCTAGON.waypoints_enu), _explain(flight)
+    metrics = flight.metrics()
+    assert metrics is not None
+    assert metrics.stop_distance_m <= PASS_M, _explain(flight)
+
+
+@STREAM_RATE_DENIED
+@pytest.mark.parametrize("model", MODELS)
+def test_stock_config_cross_track_on_the_square_is_at_most_half_of_auto_s(
+        ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
+    ours = fly_daemon(ardupilot, tmp_path / "daemon", model=model, speedup=SPEEDUP,
+                      mission=SQUARE, cruise_mps=STOCK_CRUISE_MPS)
+    theirs = fly_auto(ardupilot, tmp_path / "auto", model=model, speedup=SPEEDUP,
+                      mission=SQUARE, cruise_mps=STOCK_CRUISE_MPS)
+    ours_m, theirs_m = ours.metrics(), theirs.metrics()
+    assert theirs.finished, "ArduPilot's AUTO did not finish"
+    assert theirs_m is not None
+    assert ours.finished, _explain(ours)
+    assert ours_m is not None
+    assert ours_m.cross_track_rms_m <= 0.5 * theirs_m.cross_track_rms_m, (
+        f"neurotrack {ours_m.cross_track_rms_m:.3f} m vs AUTO "
+        f"{theirs_m.cross_track_rms_m:.3f} m\n{_explain(ours)}")
