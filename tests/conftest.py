@@ -10,7 +10,9 @@ exactly the files under tests/unit, tests/contract and tests/sitl:
 * ``contract``: one part against one real peer in this process: real sockets
   (UDP, TCP, AF_UNIX, a pty), the real clock;
 * ``sitl``: real processes: the daemon against the simulator, the CLIs, and the
-  tools they meet (systemd-analyze).
+  tools they meet (systemd-analyze);
+* ``ardupilot``: real processes against ArduPilot's own Rover SITL binary (skipped
+  where it is absent; tests/ardupilot/conftest.py).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import pytest
 # MAVLink 2 everywhere (signing needs it); must be set before pymavlink.mavutil is imported.
 os.environ.setdefault("MAVLINK20", "1")
 
-TIERS = ("unit", "contract", "sitl")
+TIERS = ("unit", "contract", "sitl", "ardupilot")
 _TESTS = Path(__file__).resolve().parent
 
 

@@ -68,23 +68,29 @@ def upload_mission(obs: Observer, items: Sequence[tuple[int, float, float]],
                                        round(lon * 1e7), 0.0, 0)
     raise TimeoutError("ArduPilot did not finish the mission upload")
 
-def wait_ready(obs: Observer, sim_s: float = 90.0) -> None:
-    """Until the EKF has its origin and home is set: the vehicle can be armed.
+def wait_ready(obs: Observer, sim_s: float = 90.0, *, ardupilot: bool = True) -> None:
+    """Until the EKF has its origin (and, on ArduPilot, home and SIMSTATE): the
+    vehicle can be armed soon.
 
     ArduPilot refuses arming for its first 20-40 simulated seconds (EKF, GPS);
-    then GPS_GLOBAL_ORIGIN answers a request. Arming can still be refused a
-    little longer ("Arm: ..." checks): :meth:`arm_and_wait` retries.
+    GPS_GLOBAL_ORIGIN answers a request only once the origin is set. Arming can
+    still be refused a little longer ("Arm: ..." checks): :func:`arm_and_wait`
+    retries. Our simulator (``ardupilot=False``) has no HOME_POSITION or SIMSTATE.
     """
     last = [0.0]
 
     def ready() -> bool:
-        if obs.origin is None and time.monotonic() - last[0] > 0.5:
+        if (obs.origin is None or obs.home is None) and time.monotonic() - last[0] > 0.5:
             last[0] = time.monotonic()
             obs.request_message(mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
-            obs.request_message(mavlink2.MAVLINK_MSG_ID_HOME_POSITION)
+            if ardupilot:
+                obs.request_message(mavlink2.MAVLINK_MSG_ID_HOME_POSITION)
+        if not ardupilot:
+            return obs.origin is not None
         return obs.origin is not None and obs.home is not None and obs.truth != []
 
     obs.wait(ready, "EKF origin and home", sim_s=sim_s)
+
 
 def arm_and_wait(obs: Observer, sim_s: float = 60.0) -> None:
     """Arm (retrying while ArduPilot refuses) until HEARTBEAT shows armed."""

@@ -1,6 +1,6 @@
 """The ArduPilot tier: the real daemon against ArduPilot's real Rover SITL.
 
-Every test here is marked ``ardupilot`` and needs ArduPilot's ``ardurover`` SITL
+Every test here is marked ``ardupilot`` (tests/conftest.py) and needs ArduPilot's ``ardurover`` SITL
 binary (``$ARDUPILOT_SITL``, else ``../shared/ardupilot/`` next to the repository;
 see ``procs.find_ardupilot``). Without it each test is skipped with a one-line
 reason, so a clone without the binary still passes.
@@ -26,14 +26,6 @@ import pytest
 from .procs import ArduPilotDist, find_ardupilot
 
 SPEEDUP = float(os.environ.get("NEUROTRACK_ARDUPILOT_SPEEDUP", "5"))
-_HERE = Path(__file__).resolve().parent
-
-
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Everything in tests/ardupilot is the ArduPilot tier: ``pytest -m ardupilot``."""
-    for item in items:
-        if _HERE in item.path.resolve().parents:
-            item.add_marker(pytest.mark.ardupilot)
 
 
 @pytest.fixture(scope="session")

@@ -23,6 +23,7 @@ from .judge import GeoPoint, RunMetrics, enu_from_geo, run_metrics
 from .missions import Mission
 from .observer import Observer
 from .procs import ArduPilotDist, ArduRover, DaemonProcess
+from .wiretap import Wiretap
 
 FINISH_RADIUS_M = 1.5  # a waypoint counts as visited (for the finish wait) within this
 STILL_S = 3.0  # standing still this long after the last waypoint ends a run [sim s]
@@ -37,6 +38,7 @@ class Rig:
     observer: Observer
     daemon: DaemonProcess | None
     workdir: Path
+    tap: Wiretap | None = None  # between the daemon and SERIAL1
 
     @property
     def origin(self) -> GeoPoint:
@@ -69,26 +71,36 @@ class Rig:
 @contextlib.contextmanager
 def daemon_rig(dist: ArduPilotDist, workdir: Path, *, model: str, speedup: float,
                edits: Mapping[str, object] | None = None, auto_engage: bool = False,
-               with_daemon: bool = True) -> Iterator[Rig]:
-    """SITL up and ready, the daemon (if ``with_daemon``) started and linked; all
-    stopped on exit, whatever happened."""
+               with_daemon: bool = True, wait_ready: bool = True) -> Iterator[Rig]:
+    """SITL up and ready, the daemon (if ``with_daemon``) started and linked, through
+    a :class:`Wiretap` on SERIAL1; all stopped on exit, whatever happened.
+
+    ``wait_ready=False`` starts the daemon at once, while ArduPilot is still
+    booting (INITIALISING, arming refused)."""
     rover = ArduRover(dist, workdir / "ardupilot", model=model, speedup=speedup)
     observer: Observer | None = None
     daemon: DaemonProcess | None = None
+    tap: Wiretap | None = None
     try:
         rover.start()
         observer = Observer(rover.serial_port(0), speedup=speedup)
         observer.start()
-        op.wait_ready(observer)
+        if wait_ready:
+            op.wait_ready(observer)
         if with_daemon:
-            daemon = DaemonProcess(workdir / "daemon", rover.url(1), speedup,
+            tap = Wiretap(rover.serial_port(1), clock=lambda: observer.t_s)  # type: ignore[union-attr]
+            tap.start()
+            daemon = DaemonProcess(workdir / "daemon", tap.url, speedup,
                                    auto_engage=auto_engage, edits=dict(edits or {}))
             daemon.start()
-            daemon.wait_log(r"event=ready", "daemon linked to ArduPilot")
-        yield Rig(rover, observer, daemon, workdir)
+            if wait_ready:
+                daemon.wait_log(r"event=ready", "daemon linked to ArduPilot")
+        yield Rig(rover, observer, daemon, workdir, tap)
     finally:
         if daemon is not None:
             daemon.close()
+        if tap is not None:
+            tap.close()
         if observer is not None:
             observer.close()
         rover.close()

@@ -48,6 +48,9 @@ class Peer:
     speedup: float
     rover: ArduRover | None = None
 
+    def wait_ready(self) -> None:
+        op.wait_ready(self.obs, ardupilot=self.rover is not None)
+
     def extra_link(self, source: tuple[int, int]) -> Observer | None:
         """A second connection (ArduPilot SERIAL1); None where there is none."""
         if self.rover is None:
@@ -139,7 +142,7 @@ def stream_setpoints(obs: Observer, sim_s: float, vx: float, yaw_rate: float,
 
 
 def _ready_and_guided(peer: Peer) -> None:
-    op.wait_ready(peer.obs)
+    peer.wait_ready()
     op.set_mode_and_wait(peer.obs, "GUIDED")
     op.arm_and_wait(peer.obs)
 
@@ -171,10 +174,10 @@ def probe_boot(peer: Peer) -> Rows:
         if obs.last_heartbeat() is not None and obs.last_heartbeat().armed:  # type: ignore[union-attr]
             accepted_at = obs.t_s
             break
-    modes = []
+    modes = []  # heartbeats carry no time: seconds since the first one, on the wall x speedup
     for hb in list(obs.heartbeats):
         if not modes or modes[-1][0] != hb.mode:
-            modes.append((hb.mode, hb.t_s))
+            modes.append((hb.mode, (hb.wall_s - first.wall_s) * peer.speedup))
     refusals = sorted({t.text for t in obs.texts if t.text.startswith(("Arm", "PreArm"))})
     origin_texts = obs.texts_matching("origin set")
     origins = obs.kept("GPS_GLOBAL_ORIGIN")
@@ -183,7 +186,7 @@ def probe_boot(peer: Peer) -> Rows:
     obs.arm(False)
     return [
         ("mode at the first heartbeat", first.mode),
-        ("mode sequence during start-up (mode @ t)",
+        ("mode sequence during start-up (mode @ s after the first heartbeat)",
          ", ".join(f"{m} @ {t:.1f}" for m, t in modes)),
         ("DO_SET_MODE GUIDED sent at the first heartbeat: ACK", str(early_ack)),
         ("arming retried every 1 s: first accepted at t", f"{accepted_at:.1f}"),
@@ -200,7 +203,7 @@ def probe_boot(peer: Peer) -> Rows:
 def probe_default_streams(peer: Peer) -> Rows:
     """What arrives on a link nobody has asked for anything, over 10 s after start-up."""
     obs = peer.obs
-    op.wait_ready(obs)
+    peer.wait_ready()
     obs.wait_sim_s(5.0)
     before, t0 = dict(obs.counts), obs.t_s
     obs.wait_sim_s(10.0)
@@ -217,7 +220,7 @@ def probe_default_streams(peer: Peer) -> Rows:
 def probe_stream_rates(peer: Peer) -> Rows:
     """SET_MESSAGE_INTERVAL for LOCAL_POSITION_NED at falling rates: ACK and rate got."""
     obs = peer.obs
-    op.wait_ready(obs)
+    peer.wait_ready()
     rows: Rows = []
     for hz in (50.0, 45.0, 40.0, 30.0, 25.0, 20.0, 10.0):
         wall, t0 = time.monotonic(), obs.t_s
@@ -244,7 +247,11 @@ def probe_stream_rates(peer: Peer) -> Rows:
 def probe_guided(peer: Peer) -> Rows:
     """Setpoints: ignored outside GUIDED, turn sign, the timeout, the mask rules, frames."""
     obs = peer.obs
-    op.wait_ready(obs)
+    peer.wait_ready()
+    for msg_id in (mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                   mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT):
+        obs.stream_ids[msg_id] = 20.0
+        obs.set_message_interval(msg_id, 20.0)
     op.arm_and_wait(obs)  # armed in MANUAL: setpoints must do nothing
     x0, y0 = _position(obs)
     stream_setpoints(obs, 2.0, 0.5, 0.0)
@@ -281,17 +288,20 @@ def probe_guided(peer: Peer) -> Rows:
     return rows
 
 
-def _local_vs_global(obs: Observer) -> str:
+def _local_vs_global(obs: Observer, window_ms: int = 2) -> str:
     assert obs.origin is not None
     glob = {k.msg.time_boot_ms: k.msg for k in obs.kept("GLOBAL_POSITION_INT")}
     diffs = []
-    for k in obs.kept("LOCAL_POSITION_NED"):
-        g = glob.get(k.msg.time_boot_ms)
+    for k in obs.kept("LOCAL_POSITION_NED"):  # pairs sent within window_ms of each other
+        t0 = k.msg.time_boot_ms
+        g = next((glob[t] for t in range(t0 - window_ms, t0 + window_ms + 1) if t in glob), None)
         if g is None:
             continue
         east, north = enu_from_geo(obs.origin, GeoPoint(g.lat * 1e-7, g.lon * 1e-7))
         diffs.append(math.hypot(north - k.msg.x, east - k.msg.y))
-    return f"{max(diffs):.3f} over {len(diffs)} pairs" if diffs else "no same-instant pairs"
+    if not diffs:
+        return f"no pairs within {window_ms} ms"
+    return f"{max(diffs):.3f} over {len(diffs)} pairs within {window_ms} ms"
 
 
 def probe_turn_in_place(peer: Peer) -> Rows:
@@ -311,7 +321,7 @@ def probe_turn_in_place(peer: Peer) -> Rows:
 def probe_params(peer: Peer) -> Rows:
     """The parameters that tell a car from a skid, and the ones the daemon depends on."""
     obs = peer.obs
-    op.wait_ready(obs)
+    peer.wait_ready()
     rows: Rows = []
     for name in ("FRAME_CLASS", "FRAME_TYPE", "SERVO1_FUNCTION", "SERVO3_FUNCTION",
                  "PILOT_STEER_TYPE", "WP_SPEED", "CRUISE_SPEED", "WP_RADIUS", "SCHED_LOOP_RATE",
@@ -327,7 +337,7 @@ def probe_params(peer: Peer) -> Rows:
 def probe_mission(peer: Peer) -> Rows:
     """A three-item mission uploaded to the autopilot itself (1, 1)."""
     obs = peer.obs
-    op.wait_ready(obs)
+    peer.wait_ready()
     assert obs.origin is not None
     items = [(0, obs.origin.lat_deg, obs.origin.lon_deg)] + [
         (3, obs.origin.lat_deg + 1e-4 * i, obs.origin.lon_deg) for i in (1, 2)]
@@ -345,7 +355,7 @@ def probe_routing(peer: Peer) -> Rows:
         return [("GCS -> companion (1/191) routing across links", "n/a: one link only")]
     obs = peer.obs
     try:
-        op.wait_ready(obs)
+        peer.wait_ready()
         for _ in range(3):
             companion.heartbeat(mavlink2.MAV_TYPE_ONBOARD_CONTROLLER)
             obs.wait_sim_s(1.0)
@@ -400,11 +410,29 @@ def probe_reboot(peer: Peer) -> Rows:
     return rows
 
 
+def probe_geodesy(peer: Peer) -> Rows:
+    """LOCAL_POSITION_NED against GLOBAL_POSITION_INT through ArduPilot's get_distance_NE,
+    far from the origin (our simulator starts 1.4 km away: ``--start=1000,1000,0``;
+    ArduPilot always starts at its origin, so it is compared where it stands)."""
+    obs = peer.obs
+    peer.wait_ready()
+    for msg_id in (mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                   mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT):
+        obs.stream_ids[msg_id] = 10.0
+        obs.set_message_interval(msg_id, 10.0)
+    obs.wait_sim_s(3.0)
+    lpn = obs.kept("LOCAL_POSITION_NED")[-1].msg
+    return [("local NED vs global by get_distance_NE, standing still: max diff [m]",
+             f"{_local_vs_global(obs, window_ms=200)} at {lpn.x:.0f} m N, {lpn.y:.0f} m E")]
+
+
 PROBES: dict[str, Callable[[Peer], Rows]] = {
     "boot": probe_boot, "streams": probe_default_streams, "rates": probe_stream_rates,
     "guided": probe_guided, "turn": probe_turn_in_place, "params": probe_params,
     "mission": probe_mission, "routing": probe_routing, "reboot": probe_reboot,
+    "geodesy": probe_geodesy,
 }
+SIM_ARGS = {"geodesy": ("--start=1000,1000,0",)}
 MODEL_DEPENDENT = {"turn", "params"}
 
 
@@ -416,7 +444,7 @@ def run(names: list[str], speedup: float, dist: ArduPilotDist,
         probe = PROBES[name]
         models = ("rover", "rover-skid") if name in MODEL_DEPENDENT else ("rover",)
         ours: Rows = []
-        with sim_peer(tmp / f"sim-{name}", speedup) as peer:
+        with sim_peer(tmp / f"sim-{name}", speedup, *SIM_ARGS.get(name, ())) as peer:
             ours = _safely(probe, peer)
         for i, model in enumerate(models):
             with ardupilot_peer(dist, tmp / f"ap-{name}-{model}", model, speedup) as peer:
