@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import actions as op
-from .judge import GeoPoint, RunMetrics, enu_from_geo, run_metrics
+from .judge import GeoPoint, RunMetrics, enu_from_geo, max_window_speed_mps, run_metrics, window
 from .missions import Mission
 from .observer import Observer
 from .procs import ArduPilotDist, ArduRover, DaemonProcess
@@ -71,29 +71,36 @@ class Rig:
 @contextlib.contextmanager
 def daemon_rig(dist: ArduPilotDist, workdir: Path, *, model: str, speedup: float,
                edits: Mapping[str, object] | None = None, auto_engage: bool = False,
-               with_daemon: bool = True, wait_ready: bool = True) -> Iterator[Rig]:
+               with_daemon: bool = True, daemon_first: bool = False,
+               daemon_dir: Path | None = None) -> Iterator[Rig]:
     """SITL up and ready, the daemon (if ``with_daemon``) started and linked, through
     a :class:`Wiretap` on SERIAL1; all stopped on exit, whatever happened.
 
-    ``wait_ready=False`` starts the daemon at once, while ArduPilot is still
-    booting (INITIALISING, arming refused)."""
+    ``daemon_first``: the daemon is up (its line open) before ArduPilot's clock
+    starts, so it sees the whole start-up (INITIALISING, arming refused); the rig
+    is then handed over at once, not once ArduPilot is ready. ``daemon_dir``: the
+    daemon's folder (its state: the stored mission), default ``workdir/daemon``.
+    """
     rover = ArduRover(dist, workdir / "ardupilot", model=model, speedup=speedup)
-    observer: Observer | None = None
+    observer = Observer(0, speedup=speedup)
     daemon: DaemonProcess | None = None
     tap: Wiretap | None = None
     try:
         rover.start()
-        observer = Observer(rover.serial_port(0), speedup=speedup)
-        observer.start()
-        if wait_ready:
-            op.wait_ready(observer)
+        observer.port = rover.serial_port(0)
         if with_daemon:
-            tap = Wiretap(rover.serial_port(1), clock=lambda: observer.t_s)  # type: ignore[union-attr]
+            tap = Wiretap(rover.serial_port(1), clock=lambda: observer.t_s)
             tap.start()
-            daemon = DaemonProcess(workdir / "daemon", tap.url, speedup,
+            daemon = DaemonProcess(daemon_dir or workdir / "daemon", tap.url, speedup,
                                    auto_engage=auto_engage, edits=dict(edits or {}))
+        if daemon is not None and daemon_first:
             daemon.start()
-            if wait_ready:
+            daemon.wait_log(r"event=opening", "daemon start-up")
+        observer.start()  # ArduPilot's clock starts with this connection to SERIAL0
+        if not daemon_first:
+            op.wait_ready(observer)
+            if daemon is not None:
+                daemon.start()
                 daemon.wait_log(r"event=ready", "daemon linked to ArduPilot")
         yield Rig(rover, observer, daemon, workdir, tap)
     finally:
@@ -101,8 +108,7 @@ def daemon_rig(dist: ArduPilotDist, workdir: Path, *, model: str, speedup: float
             daemon.close()
         if tap is not None:
             tap.close()
-        if observer is not None:
-            observer.close()
+        observer.close()
         rover.close()
 
 
@@ -272,3 +278,28 @@ def daemon_timing(state_dir: Path, journal: str) -> DaemonTiming | None:
     stale = len(re.findall(r"new=stopping reason='pose stale", journal))
     return DaemonTiming(_percentile(ages, 0.5), _percentile(ages, 0.99),
                         max(ages, default=math.nan), len(rows), max(missed, default=0), stale)
+
+
+def position_at(obs: Observer, t_s: float) -> tuple[float, float]:
+    """The true position [m, ENU] at the first SIMSTATE at or after ``t_s``."""
+    for s in obs.track(obs.boot):
+        if s.t_s >= t_s:
+            return s.x_m, s.y_m
+    last = obs.track(obs.boot)[-1]
+    return last.x_m, last.y_m
+
+
+def wait_driven(obs: Observer, metres: float, *, after_s: float, sim_s: float = 60.0) -> None:
+    """Until the true position is ``metres`` from where it was at ``after_s``."""
+    x0, y0 = position_at(obs, after_s)
+
+    def far() -> bool:
+        x, y = position_at(obs, obs.t_s)
+        return math.hypot(x - x0, y - y0) >= metres
+
+    obs.wait(far, f"driven {metres:g} m", sim_s=sim_s)
+
+
+def max_speed_mps(obs: Observer, start_s: float, end_s: float, span_s: float = 1.0) -> float:
+    """The fastest the true track moved between two times, over ``span_s`` windows [m/s]."""
+    return max_window_speed_mps(window(obs.track(obs.boot), start_s, end_s), span_s)

@@ -222,6 +222,26 @@ def max_abs_rate_of_change(series: Sequence[RateSample], span_s: float) -> float
     return best
 
 
+def max_window_speed_mps(track: Sequence[Sample], span_s: float) -> float:
+    """The fastest the rover went, as displacement over at least ``span_s`` [m/s].
+
+    Each sample is compared with the first one at least ``span_s`` later; over a
+    long enough span the 1e-7 degree (1.1 cm) steps of SIMSTATE do not read as speed.
+    0 for a track shorter than the span.
+    """
+    best = 0.0
+    j = 0
+    for i, a in enumerate(track):
+        j = max(j, i + 1)
+        while j < len(track) and track[j].t_s - a.t_s < span_s:
+            j += 1
+        if j == len(track):
+            break
+        b = track[j]
+        best = max(best, math.hypot(b.x_m - a.x_m, b.y_m - a.y_m) / (b.t_s - a.t_s))
+    return best
+
+
 def forward_speed_mps(vn_mps: float, ve_mps: float, yaw_rad: float) -> float:
     """Ground velocity (north, east) projected on the heading (clockwise from north)."""
     return vn_mps * math.cos(yaw_rad) + ve_mps * math.sin(yaw_rad)

@@ -64,12 +64,21 @@ class Mission:
 # The 20 m square, clockwise seen from above: north, east, south, west, back home.
 SQUARE = Mission("square", ((0.0, 0.0), (0.0, 20.0), (20.0, 20.0), (20.0, 0.0), (0.0, 0.0)))
 
+# The same square, clockwise, starting east: its first leg is 90 degrees to the
+# right of where the rover faces at boot (north).
+SQUARE_EAST = Mission("square_east", ((0.0, 0.0), (20.0, 0.0), (20.0, -20.0), (0.0, -20.0),
+                                      (0.0, 0.0)))
+
 # Eight lat/lon waypoints, an octagon of 45-degree turns, clockwise, first leg north.
 OCTAGON = Mission("octagon", (
     (0.0, 0.0), (0.0, 12.0), (6.0, 18.0), (14.0, 18.0), (20.0, 12.0), (20.0, 4.0),
     (14.0, -2.0), (6.0, -2.0), (0.0, 4.0)), frame="global")
 
-MISSIONS = {m.name: m for m in (SQUARE, OCTAGON)}
+# An open L: 30 m north, then 10 m east. Its end is far from its start, so a run
+# interrupted on the first leg cannot be mistaken for one that has finished.
+ELL = Mission("ell", ((0.0, 0.0), (0.0, 30.0), (10.0, 30.0)))
+
+MISSIONS = {m.name: m for m in (SQUARE, SQUARE_EAST, OCTAGON, ELL)}
 
 
 def write_local_wpl(path: Path, home: GeoPoint, points_enu: Sequence[tuple[float, float]]) -> Path:

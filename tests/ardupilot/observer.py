@@ -144,6 +144,7 @@ class Observer:
     counts: Counter[str] = field(default_factory=Counter)
     keep: frozenset[str] = frozenset()  # message types kept whole in ``messages``
     origin: GeoPoint | None = None
+    origins: list[tuple[int, GeoPoint]] = field(default_factory=list)  # (boot, origin) heard
     home: GeoPoint | None = None
     connects: int = 0
 
@@ -288,7 +289,10 @@ class Observer:
         self.params[msg.param_id] = msg.param_value
 
     def _on_gps_global_origin(self, msg: Any) -> None:
-        self.origin = GeoPoint(msg.latitude * 1e-7, msg.longitude * 1e-7)
+        origin = GeoPoint(msg.latitude * 1e-7, msg.longitude * 1e-7)
+        self.origins.append((self._boot, origin))
+        if self.origin is None:  # the judge's frame stays the first one, across reboots
+            self.origin = origin
 
     def _on_home_position(self, msg: Any) -> None:
         self.home = GeoPoint(msg.latitude * 1e-7, msg.longitude * 1e-7)

@@ -191,7 +191,7 @@ class ArduRover:
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.base_port = free_serial_base()
         self.rc_in_port = free_port(socket.SOCK_DGRAM)
-        home = ",".join(f"{v:g}" for v in self.home)
+        home = ",".join(f"{v:.8f}".rstrip("0").rstrip(".") for v in self.home)
         argv = [str(self.dist.binary), "-S", "-w", "--model", self.model,
                 "--speedup", f"{self.speedup:g}", "--defaults", self.dist.defaults(self.model),
                 "--base-port", str(self.base_port), "--rc-in-port", str(self.rc_in_port),

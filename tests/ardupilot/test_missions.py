@@ -21,7 +21,7 @@ import pytest
 from .conftest import SPEEDUP
 from .flights import Flight, fly_auto, fly_daemon
 from .judge import waypoints_passed_in_order
-from .missions import OCTAGON, SQUARE
+from .missions import OCTAGON, SQUARE, SQUARE_EAST
 from .procs import MODELS, ArduPilotDist
 
 pytestmark = pytest.mark.timeout(900)
@@ -50,6 +50,23 @@ def test_stock_config_passes_every_waypoint_of_the_square_and_stops_on_the_last(
     assert metrics is not None, _explain(flight)
     assert flight.finished, _explain(flight)
     assert metrics.waypoints_passed == len(SQUARE.waypoints_enu), _explain(flight)
+    assert metrics.worst_waypoint_miss_m <= PASS_M, _explain(flight)
+    assert metrics.stop_distance_m <= PASS_M, _explain(flight)
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="issue 8 items 2 and 7: stream rate DENIED; a first leg that is not "
+                          "ahead deadlocks a car and makes a skid pivot the wrong way first")
+@pytest.mark.parametrize("model", MODELS)
+def test_stock_config_flies_a_square_whose_first_leg_is_not_ahead(
+        ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
+    """Acceptance says "any first-leg direction": here the first leg is east, the
+    rover faces north."""
+    flight = fly_daemon(ardupilot, tmp_path, model=model, speedup=SPEEDUP,
+                        mission=SQUARE_EAST, cruise_mps=STOCK_CRUISE_MPS)
+    metrics = flight.metrics()
+    assert flight.finished, _explain(flight)
+    assert metrics is not None
     assert metrics.worst_waypoint_miss_m <= PASS_M, _explain(flight)
     assert metrics.stop_distance_m <= PASS_M, _explain(flight)
 

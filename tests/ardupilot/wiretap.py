@@ -1,12 +1,16 @@
 """A transparent TCP relay between the daemon and ArduPilot that records what the daemon sends.
 
 The daemon connects to the relay instead of the SITL's SERIAL1; every byte is
-passed on unchanged both ways, and the daemon-to-autopilot direction is also
-parsed, so a test can judge what the daemon *sent* (setpoints, mode and arm
-commands) on the wire, stamped with ArduPilot's clock (the observer's ``t_s``),
-without asking the daemon. When either side closes (the SITL reboots, the
-daemon is killed), the relay closes the other and accepts the daemon's next
-connection, connecting upstream again.
+passed on unchanged both ways. Both directions are parsed: what the daemon *sent*
+(setpoints, mode and arm commands) and the autopilot's heartbeats on their way to
+it, stamped with ArduPilot's clock (the observer's ``t_s``), so a test judges the
+daemon on the wire without asking it.
+
+It behaves like the serial line between a companion and its autopilot: the
+daemon's side stays open while the SITL is down (before it boots, while it
+reboots: its TCP port closes then) and the relay keeps trying the SITL's port;
+what the daemon sends meanwhile is dropped, as on a line to a powered-off
+autopilot. Only when the daemon closes its side is the upstream closed too.
 """
 
 from __future__ import annotations
@@ -45,6 +49,15 @@ class Command:
     param2: float
 
 
+@dataclass(frozen=True, slots=True)
+class PassedHeartbeat:
+    """An autopilot HEARTBEAT on its way to the daemon."""
+
+    t_s: float
+    custom_mode: int
+    armed: bool
+
+
 @dataclass
 class Wiretap:
     """Relay ``127.0.0.1:port`` -> ``127.0.0.1:upstream_port``; records the daemon's side."""
@@ -53,7 +66,9 @@ class Wiretap:
     clock: Callable[[], float]
     setpoints: list[Setpoint] = field(default_factory=list)
     commands: list[Command] = field(default_factory=list)
-    connections: int = 0
+    heartbeats: list[PassedHeartbeat] = field(default_factory=list)  # autopilot -> daemon
+    connections: int = 0  # from the daemon
+    upstream_connects: int = 0  # to the SITL
 
     def __post_init__(self) -> None:
         self._listener = socket.create_server(("127.0.0.1", 0))
@@ -62,6 +77,10 @@ class Wiretap:
         self._thread: threading.Thread | None = None
         self._parser = mavlink2.MAVLink(None)
         self._parser.robust_parsing = True
+        self._up_parser = mavlink2.MAVLink(None)
+        self._up_parser.robust_parsing = True
+        self._down: socket.socket | None = None  # the daemon's connection
+        self._up: socket.socket | None = None  # ours to the SITL's SERIAL1
 
     @property
     def port(self) -> int:
@@ -85,68 +104,90 @@ class Wiretap:
     def _run(self) -> None:
         sel = selectors.DefaultSelector()
         sel.register(self._listener, selectors.EVENT_READ, "accept")
-        pair: tuple[socket.socket, socket.socket] | None = None
         try:
             while not self._stop.is_set():
-                for key, _ in sel.select(timeout=0.1):
+                if self._down is not None and self._up is None:
+                    self._connect_upstream(sel)
+                for key, _ in sel.select(timeout=0.02):
                     if key.data == "accept":
-                        pair = self._accept(sel, pair)
-                    elif pair is not None and not self._pump(key.fileobj, pair):  # type: ignore[arg-type]
-                        self._drop(sel, pair)
-                        pair = None
+                        self._accept(sel)
+                    else:
+                        self._pump(sel, key.data)
         finally:
-            if pair is not None:
-                self._drop(sel, pair)
+            self._close_side(sel, "down")
+            self._close_side(sel, "up")
             sel.close()
 
-    def _accept(self, sel: selectors.BaseSelector,
-                pair: tuple[socket.socket, socket.socket] | None
-                ) -> tuple[socket.socket, socket.socket] | None:
+    def _accept(self, sel: selectors.BaseSelector) -> None:
         try:
             down, _ = self._listener.accept()
         except BlockingIOError:
-            return pair
-        if pair is not None:
-            self._drop(sel, pair)
-        try:
-            up = socket.create_connection(("127.0.0.1", self.upstream_port), timeout=2.0)
-        except OSError:
-            down.close()  # the SITL is not listening (rebooting): the daemon retries
-            return None
-        for sock in (down, up):
-            sock.setblocking(False)
-            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            return
+        self._close_side(sel, "down")  # the daemon reconnected: a new line
+        self._close_side(sel, "up")
+        down.setblocking(False)
+        down.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         sel.register(down, selectors.EVENT_READ, "down")
-        sel.register(up, selectors.EVENT_READ, "up")
+        self._down = down
         self.connections += 1
-        return down, up
 
-    def _pump(self, sock: socket.socket, pair: tuple[socket.socket, socket.socket]) -> bool:
-        down, up = pair
+    def _connect_upstream(self, sel: selectors.BaseSelector) -> None:
+        """Try the SITL's port (it is closed while the SITL reboots); a failure is
+        retried on the next pass, with the daemon's side held open meanwhile."""
+        try:
+            up = socket.create_connection(("127.0.0.1", self.upstream_port), timeout=0.5)
+        except OSError:
+            return
+        up.setblocking(False)
+        up.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sel.register(up, selectors.EVENT_READ, "up")
+        self._up = up
+        self.upstream_connects += 1
+
+    def _pump(self, sel: selectors.BaseSelector, side: str) -> None:
+        sock = self._down if side == "down" else self._up
+        if sock is None:
+            return
         try:
             data = sock.recv(65536)
         except BlockingIOError:
-            return True
+            return
         except OSError:
-            return False
-        if not data:
-            return False
-        other = up if sock is down else down
-        try:
-            other.setblocking(True)
-            other.sendall(data)
-            other.setblocking(False)
-        except OSError:
-            return False
-        if sock is down:
+            data = b""
+        if not data:  # the daemon left (drop both) or the SITL rebooted (hold the daemon)
+            self._close_side(sel, side)
+            if side == "down":
+                self._close_side(sel, "up")
+            return
+        if side == "down":
             self._record(data)
-        return True
+            self._send(sel, "up", data)  # nowhere to go while the SITL is down: dropped
+        else:
+            self._record_upstream(data)
+            self._send(sel, "down", data)
 
-    def _drop(self, sel: selectors.BaseSelector, pair: tuple[socket.socket, socket.socket]) -> None:
-        for sock in pair:
-            with contextlib.suppress(KeyError, ValueError):
-                sel.unregister(sock)
-            sock.close()
+    def _send(self, sel: selectors.BaseSelector, side: str, data: bytes) -> None:
+        sock = self._down if side == "down" else self._up
+        if sock is None:
+            return
+        try:
+            sock.setblocking(True)
+            sock.sendall(data)
+            sock.setblocking(False)
+        except OSError:
+            self._close_side(sel, side)
+
+    def _close_side(self, sel: selectors.BaseSelector, side: str) -> None:
+        sock = self._down if side == "down" else self._up
+        if sock is None:
+            return
+        with contextlib.suppress(KeyError, ValueError):
+            sel.unregister(sock)
+        sock.close()
+        if side == "down":
+            self._down = None
+        else:
+            self._up = None
 
     def _record(self, data: bytes) -> None:
         now = self.clock()
@@ -157,6 +198,13 @@ class Wiretap:
                                                msg.coordinate_frame))
             elif kind in ("COMMAND_LONG", "COMMAND_INT"):
                 self.commands.append(Command(now, msg.command, msg.param1, msg.param2))
+
+    def _record_upstream(self, data: bytes) -> None:
+        now = self.clock()
+        for msg in self._up_parser.parse_buffer(data) or ():
+            if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
+                self.heartbeats.append(PassedHeartbeat(now, msg.custom_mode,
+                                                       bool(msg.base_mode & 128)))
 
     def commands_of(self, command: int) -> list[Command]:
         return [c for c in list(self.commands) if c.command == command]

@@ -21,6 +21,7 @@ from tests.ardupilot.judge import (
     forward_speed_mps,
     geo_from_enu,
     max_abs_rate_of_change,
+    max_window_speed_mps,
     mission_end_s,
     run_metrics,
     sign_changes,
@@ -140,3 +141,11 @@ def test_run_metrics_of_a_perfect_square_run() -> None:
     assert metrics.mission_time_s == len(pts) - 5 - 1.0
     assert metrics.waypoints_passed == 4
     assert metrics.max_abs_dv_dt_mps2 == 0.0
+
+
+def test_window_speed_does_not_read_position_steps_as_speed() -> None:
+    # standing still, but the position flips by one 1.1 cm step every 0.05 s
+    jitter = [Sample(0.05 * i, 0.011 * (i % 2), 0.0) for i in range(100)]
+    assert max_window_speed_mps(jitter, span_s=1.0) <= 0.011 + 1e-9  # not 0.22 m/s
+    moving = [Sample(0.05 * i, 0.2 * 0.05 * i, 0.0) for i in range(100)]
+    assert max_window_speed_mps(moving, span_s=1.0) == pytest.approx(0.2)
