@@ -142,8 +142,8 @@ async def running(config: Config, name: str) -> AsyncIterator[Harness]:
         await asyncio.wait_for(rover_task, 5.0)
 
 
-def _run(main: Callable[[], Coroutine[Any, Any, None]]) -> None:
-    run_virtual(main, cpu_scale=CPU_SCALE)
+def _run(main: Callable[[], Coroutine[Any, Any, None]], cpu_scale: float = CPU_SCALE) -> None:
+    run_virtual(main, cpu_scale=cpu_scale)
 
 
 HarnessTest = Callable[[Harness], Coroutine[Any, Any, None]]
@@ -369,15 +369,18 @@ def test_the_configured_controller_drives_the_mission(tmp_path: Path, kind: str)
 def test_a_long_mission_starts_without_a_stale_pose_stop(
         tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     # Building this path costs far more than the pose timeout in loop time (checked
-    # below: its CPU time, CPU_SCALE times over); built inside a tick, it made the next
-    # tick see a stale pose and stop.
+    # below: its CPU time, scaled as the loop scales it); built inside a tick, it made
+    # the next tick see a stale pose and stop. 10x, not CPU_SCALE: the build takes
+    # ~0.15 s of CPU here, and a machine several times faster must still need a
+    # worker thread to pass (a tick's own work, ~0.5 ms, still costs < 1/4 period).
+    cpu_scale = 10.0
     points = [(2.0 + 2.0 * i, 0.8 * (i % 2)) for i in range(2000)]
     name = f"test-{next(_names)}"
     config = _config(tmp_path, name)
     _store_mission(config, points)
     began = time.thread_time()
     WaypointPath.build([(0.0, 0.0), *points], build_control(config).reference.path_limits)
-    build_clock_s = (time.thread_time() - began) * CPU_SCALE
+    build_clock_s = (time.thread_time() - began) * cpu_scale
     assert build_clock_s > config.safety.pose_timeout_s, "the test needs a slower build"
     caplog.set_level(logging.INFO, logger="neurotrack.daemon")
 
@@ -396,4 +399,4 @@ def test_a_long_mission_starts_without_a_stale_pose_stop(
             assert max(b - a for a, b in itertools.pairwise(stamps)) < 0.5 * build_clock_s
             assert max(b - a for a, b in itertools.pairwise(stamps)) < config.safety.pose_timeout_s
 
-    _run(main)
+    _run(main, cpu_scale)
