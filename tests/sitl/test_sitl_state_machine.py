@@ -44,22 +44,58 @@ def _stop_time(truth: list[TruthRow], after_s: float, *, column: str = "v_cmd",
     return next(r.t for r in truth if r.t >= after_s and abs(getattr(r, column)) <= eps)
 
 
-def _assert_no_jumps(truth: list[TruthRow], start_s: float, end_s: float) -> None:
-    """Commanded v, w change no faster than the limits allow.
+# The run log keeps 6 significant digits, the wire a float32: the same command, told apart
+# from the next one (a ramp step is >= 1e-3 m/s) by far more than this.
+SAME_COMMAND = 2e-6
 
-    Commands arrive once per control tick (or less often when ticks are skipped);
-    each change is compared with the time since the previous change, plus one tick
-    of slack for arrival jitter.
+
+def _decided(runlog: list[dict[str, str]]) -> list[tuple[float, float, float]]:
+    """The daemon's commands, one per tick: (the tick's deadline on the daemon clock, v, w).
+
+    Deadlines (t - jitter_s), not wake-up times: the limits apply per control period
+    (the grid may shift a little to meet the poses, hence the rounding to whole ticks
+    in :func:`_assert_no_jumps`).
+    """
+    return [(float(r["t"]) - float(r["jitter_s"] or 0.0), float(r["v_cmd"]), float(r["w_cmd"]))
+            for r in runlog]
+
+
+def _index(decided: list[tuple[float, float, float]], v: float, w: float, start: int) -> int:
+    for i in range(start, len(decided)):
+        if abs(decided[i][1] - v) <= SAME_COMMAND and abs(decided[i][2] - w) <= SAME_COMMAND:
+            return i
+    raise AssertionError(f"the rover got ({v}, {w}), which the daemon never sent after tick "
+                         f"{start}")
+
+
+def _assert_no_jumps(truth: list[TruthRow], runlog: list[dict[str, str]], start_s: float,
+                     end_s: float) -> None:
+    """Each change of the commanded v, w the rover saw is within the limits, over the time
+    between the two commands' ticks on the daemon's clock (from its run log).
+
+    Timing a change by when it reached the rover would count delivery jitter: under
+    load two commands a tick apart can arrive within one physics step. The daemon's
+    own stamps do not depend on that, and every command the rover saw must be one the
+    daemon decided.
     """
     rows = [r for r in truth if start_s <= r.t <= end_s]
     changes = [b for a, b in itertools.pairwise(rows) if (a.v_cmd, a.w_cmd) != (b.v_cmd, b.w_cmd)]
+    decided = _decided(runlog)
+    cursor = 0
     for a, b in itertools.pairwise(rows[:1] + changes):
-        slack_s = b.t - a.t + TICK_S
-        assert abs(b.v_cmd - a.v_cmd) <= ACCEL_MPS2 * slack_s + 1e-6, (a, b)
-        assert abs(b.w_cmd - a.w_cmd) <= DEFAULTS.limits.max_yaw_accel_rad_s2 * slack_s + 1e-6
+        i_b = _index(decided, b.v_cmd, b.w_cmd, cursor + 1)
+        # The last tick that decided a's command before b's: the time between them.
+        i_a = max(i for i in range(i_b) if abs(decided[i][1] - a.v_cmd) <= SAME_COMMAND
+                  and abs(decided[i][2] - a.w_cmd) <= SAME_COMMAND)
+        elapsed_s = round((decided[i_b][0] - decided[i_a][0]) / TICK_S) * TICK_S
+        assert abs(b.v_cmd - a.v_cmd) <= ACCEL_MPS2 * elapsed_s + 1e-5, (a, b, elapsed_s)
+        assert abs(b.w_cmd - a.w_cmd) <= (DEFAULTS.limits.max_yaw_accel_rad_s2 * elapsed_s
+                                          + 1e-5), (a, b, elapsed_s)
+        cursor = i_b
 
 
-def _assert_stops_in_time(truth: list[TruthRow], fault_s: float) -> float:
+def _assert_stops_in_time(truth: list[TruthRow], runlog: list[dict[str, str]],
+                          fault_s: float) -> float:
     v0 = _at(truth, fault_s).v_cmd
     assert v0 > 0.4, f"the rover was not moving at the fault ({v0:.2f} m/s)"
     budget_s = POSE_TIMEOUT_S + v0 / DECEL_MPS2 + LATENCY_S
@@ -69,7 +105,7 @@ def _assert_stops_in_time(truth: list[TruthRow], fault_s: float) -> float:
     assert stopped_cmd - fault_s <= budget_s, (stopped_cmd - fault_s, budget_s)
     stopped_true = _stop_time(truth, fault_s, column="v", eps=0.02)
     assert stopped_true - fault_s <= budget_s + LAG_S
-    _assert_no_jumps(truth, fault_s, stopped_cmd)  # a ramp, not a slam
+    _assert_no_jumps(truth, runlog, fault_s, stopped_cmd)  # a ramp, not a slam
     return stopped_cmd
 
 
@@ -79,17 +115,18 @@ def test_pose_dropout_stops_holds_and_resumes_from_rest_without_a_jump(sitl: Sit
     sitl.start_sim(duration_s=17.0, faults=(
         f"faults:\n  - {{fault: pose_dropout, at_s: {FAULT_AT_S}, duration_s: 2.0}}\n"))
     truth = sitl.wait_sim()
-    stopped = _assert_stops_in_time(truth, FAULT_AT_S)
+    assert sitl.stop_daemon()[0] == 0
+    runlog = read_runlog(sitl.state_dir)
+    stopped = _assert_stops_in_time(truth, runlog, FAULT_AT_S)
     held = [r for r in truth if stopped + 2 * TICK_S <= r.t <= FAULT_AT_S + 2.0]
     assert held
     assert all(r.v_cmd == 0.0 and r.w_cmd == 0.0 for r in held)  # holding: zeros streamed
     resumed = [r for r in truth if r.t > FAULT_AT_S + 2.0 and r.v_cmd > 0.0]
     assert resumed, "the rover did not resume when the pose came back"
     assert resumed[0].v_cmd < 0.05, "resume must start from rest"
-    _assert_no_jumps(truth, FAULT_AT_S + 2.0, truth[-1].t)
+    _assert_no_jumps(truth, runlog, FAULT_AT_S + 2.0, truth[-1].t)
     assert max(r.v_cmd for r in resumed) > 0.4
-    assert sitl.stop_daemon()[0] == 0
-    order = states_in_order(read_runlog(sitl.state_dir))
+    order = states_in_order(runlog)
     assert "tracking,stopping,holding,tracking" in ",".join(order)
 
 
@@ -139,12 +176,13 @@ def test_a_pose_jump_is_rejected_and_the_rover_stops_instead_of_chasing_it(sitl:
         f"faults:\n  - {{fault: pose_jump, at_s: {FAULT_AT_S}, dx_m: 0.0, dy_m: 3.0,"
         " dtheta_rad: 0.0, duration_s: 2.0}\n"))
     truth = sitl.wait_sim()
-    _assert_stops_in_time(truth, FAULT_AT_S)
+    assert sitl.stop_daemon()[0] == 0
+    runlog = read_runlog(sitl.state_dir)
+    _assert_stops_in_time(truth, runlog, FAULT_AT_S)
     assert max(abs(r.y) for r in truth) < 0.15, "the rover chased the glitch sideways"
     assert any(r.v_cmd > 0.3 for r in truth if r.t > FAULT_AT_S + 3.0), "no resume"
-    assert sitl.stop_daemon()[0] == 0
     assert "event=pose_rejected reason='pose jumped" in sitl.daemon_text()
-    order = states_in_order(read_runlog(sitl.state_dir))
+    order = states_in_order(runlog)
     assert "tracking,stopping,holding,tracking" in ",".join(order)
 
 
@@ -157,11 +195,11 @@ def test_cross_track_beyond_the_abort_distance_stops_and_reports(sitl: Sitl) -> 
         f"faults:\n  - {{fault: pose_jump, at_s: {FAULT_AT_S}, dx_m: 0.0, dy_m: 3.5,"
         " dtheta_rad: 0.0, duration_s: 60.0}\n"))  # outlasts the run (see the report)
     truth = sitl.wait_sim()
-    stopped = _assert_stops_in_time(truth, FAULT_AT_S)
-    assert all(r.v_cmd == 0.0 and r.w_cmd == 0.0 for r in truth if r.t > stopped + TICK_S)
     assert sitl.stop_daemon()[0] == 0
+    runlog = read_runlog(sitl.state_dir)
+    stopped = _assert_stops_in_time(truth, runlog, FAULT_AT_S)
+    assert all(r.v_cmd == 0.0 and r.w_cmd == 0.0 for r in truth if r.t > stopped + TICK_S)
     text = sitl.daemon_text()
     assert "cross-track error beyond abort distance: 3.5" in text
-    runlog = read_runlog(sitl.state_dir)
     assert runlog[-1]["state"] in ("holding", "idle")
     assert math.isclose(float(runlog[-1]["v_cmd"]), 0.0)
