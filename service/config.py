@@ -27,7 +27,7 @@ from typing import Any, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
-from neurotrack.canlayout import CanSignalNames
+from neurotrack.link.canlayout import CanSignalNames
 from neurotrack.link.signing import SigningKeyError, read_signing_key
 from neurotrack.link.urls import LinkUrl, LinkUrlError, parse_link_url
 

@@ -4,10 +4,11 @@ A rover without an autopilot, as a localisation node plus a motor controller
 on one bus: at ``pose_rate_hz`` it publishes the plant's measured pose as
 ``POSE_XY`` + ``POSE_THETA`` (same rolling counter in both), and it drives the
 plant with every valid ``VEL_CMD``. Frames carry a 4-bit rolling counter and a
-CRC-8 SAE J1850 over the frame id and payload (:mod:`neurotrack.e2e`); the
-layout comes from a DBC file (``deploy/rover.dbc`` by default), read with
-cantools. Values outside a signal's DBC range are never wrapped: such a pose is
-not sent (``encode_errors``).
+CRC-8 SAE J1850 over the frame id and payload; the layout comes from a DBC file
+(``deploy/rover.dbc`` by default), read with cantools. Encoding and checking a
+frame are the link layer's (:mod:`neurotrack.link.canframe`), the same code as the
+daemon's. A value that is not finite or outside a signal's DBC range is never
+clipped or wrapped: such a pose is not sent (``encode_errors``).
 
 Received command frames are checked like the daemon checks poses: a wrong
 length or bad CRC (``crc_errors``, ``malformed_frames``) or a repeated counter
@@ -34,35 +35,33 @@ loop thread.
 from __future__ import annotations
 
 import asyncio
-import importlib.resources
 import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import Any
 
 import can
-import cantools
-from cantools.database import Database, Message
-from cantools.database.errors import DecodeError, EncodeError
-from cantools.database.errors import Error as DbcError
 
-from neurotrack.canlayout import CanSignalNames
-from neurotrack.e2e import COUNTER_MODULO, CounterCheck, CounterVerdict, frame_crc
 from neurotrack.geometry import STOP, Command
+from neurotrack.link.canframe import (
+    DEFAULT_DBC_PATH,
+    CanEncodeError,
+    CanLayout,
+    FrameCheckError,
+    ProtectedFrame,
+    load_frames,
+)
+from neurotrack.link.canlayout import CanSignalNames
 from neurotrack.link.clock import Clock
+from neurotrack.link.e2e import COUNTER_MODULO, CounterCheck, CounterVerdict
 
 from .plant import Measurement, Plant
 
-DEFAULT_DBC_PATH: Final = Path(
-    str(importlib.resources.files("neurotrack").joinpath("data", "rover.dbc"))
-)
-
-
-# The rover reads the same names as the daemon. Signals of the pose frames not named
-# there (``v_mps``, ``w_rad_s`` in the default DBC) carry the measured forward speed and
-# yaw rate if they are called ``v_mps`` / ``w_rad_s``, and 0 otherwise.
-CanRoverLayout = CanSignalNames
+# Signals of the pose frames not named in the layout (``v_mps``, ``w_rad_s`` in the
+# default DBC) carry the measured forward speed and yaw rate if they are called
+# ``v_mps`` / ``w_rad_s``, and 0 otherwise.
+MEASURED_SIGNALS = ("v_mps", "w_rad_s")
 
 
 @dataclass(slots=True)
@@ -72,7 +71,7 @@ class CanRoverCounters:
     poses_sent: int = 0
     frames_lost: int = 0  # dropped by simulated link loss (both directions)
     frames_corrupted: int = 0  # outgoing frames corrupted by the corrupt_frames fault
-    encode_errors: int = 0  # poses outside the DBC range, not sent
+    encode_errors: int = 0  # poses not finite or outside the DBC range, not sent
     send_errors: int = 0  # the bus refused a frame
     commands_accepted: int = 0
     crc_errors: int = 0
@@ -86,98 +85,6 @@ class CanRoverCounters:
     def commands_rejected(self) -> int:
         """Command frames dropped by a check (CRC, counter, length, values)."""
         return self.crc_errors + self.counter_repeats + self.malformed_frames
-
-
-class _FrameError(Exception):
-    def __init__(self, reason: str, detail: str) -> None:
-        super().__init__(f"{reason}: {detail}")
-        self.reason = reason
-
-
-class _Frame:
-    """One DBC message with its counter signal and whole-byte CRC signal."""
-
-    def __init__(self, message: Message, signals: tuple[str, ...], lay: CanRoverLayout) -> None:
-        self.message = message
-        names = {s.name: s for s in message.signals}
-        missing = [n for n in (*signals, lay.counter_signal, lay.crc_signal) if n not in names]
-        if missing:
-            known = ", ".join(sorted(names))
-            raise ValueError(f"frame {message.name!r} has no signal {missing} (signals: {known})")
-        crc = names[lay.crc_signal]
-        if crc.length != 8 or crc.start % 8 != (0 if crc.byte_order == "little_endian" else 7):
-            where = f"{message.name}.{lay.crc_signal}"
-            raise ValueError(
-                f"{where} must be one whole byte, got {crc.length} bits at {crc.start}"
-            )
-        counter = names[lay.counter_signal]
-        if counter.length != 4 or counter.is_signed:
-            raise ValueError(
-                f"{message.name}.{lay.counter_signal} must be a 4-bit unsigned counter"
-            )
-        self.crc_index = crc.start // 8
-        self.counter_signal = lay.counter_signal
-        self.crc_signal = lay.crc_signal
-        self.frame_id: int = message.frame_id
-        self.is_extended: bool = message.is_extended_frame
-
-    def encode(self, values: dict[str, float], counter: int) -> bytes:
-        signals = {**values, self.counter_signal: counter, self.crc_signal: 0}
-        try:
-            data = bytearray(self.message.encode(signals, strict=True))
-        except (EncodeError, KeyError) as exc:
-            raise ValueError(f"cannot encode {self.message.name}: {exc}") from exc
-        data[self.crc_index] = frame_crc(self.frame_id, bytes(data), self.crc_index)
-        return bytes(data)
-
-    def verify(self, data: bytes) -> tuple[int, dict[str, float]]:
-        if len(data) != self.message.length:
-            raise _FrameError("malformed_frames", f"{len(data)} bytes, not {self.message.length}")
-        if data[self.crc_index] != frame_crc(self.frame_id, data, self.crc_index):
-            raise _FrameError("crc_errors", f"bad CRC on {self.message.name}")
-        try:
-            decoded = self.message.decode(data, decode_choices=False, scaling=True)
-        except DecodeError as exc:
-            raise _FrameError("malformed_frames", str(exc)) from exc
-        assert isinstance(decoded, dict)
-        values = {k: float(v) for k, v in decoded.items()}  # type: ignore[arg-type]
-        del values[self.crc_signal]
-        return int(values.pop(self.counter_signal)), values
-
-    def other_signals(self, *used: str) -> list[str]:
-        skip = {*used, self.counter_signal, self.crc_signal}
-        return [s.name for s in self.message.signals if s.name not in skip]
-
-
-def load_rover_frames(
-    dbc_path: str | Path, layout: CanRoverLayout
-) -> tuple[_Frame, _Frame, _Frame]:
-    """Load the DBC; returns the (pose_xy, pose_theta, command) frames.
-
-    Raises:
-        ValueError: the file cannot be loaded, or a frame or signal is missing or
-            unfit (the message names the file, the frame and the signal).
-    """
-    try:
-        db = cantools.database.load_file(str(dbc_path), database_format="dbc", strict=True)
-    except (OSError, DbcError) as exc:
-        raise ValueError(f"cannot load DBC {dbc_path}: {exc}") from exc
-    if not isinstance(db, Database):
-        raise ValueError(f"{dbc_path} is not a CAN database")
-    frames = []
-    for frame_name, signals in (
-        (layout.pose_xy_frame, (layout.x_signal, layout.y_signal)),
-        (layout.pose_theta_frame, (layout.theta_signal,)),
-        (layout.command_frame, (layout.v_signal, layout.w_signal, layout.enable_signal)),
-    ):
-        try:
-            frames.append(_Frame(db.get_message_by_name(frame_name), signals, layout))
-        except KeyError:
-            known = ", ".join(sorted(m.name for m in db.messages))
-            raise ValueError(f"DBC {dbc_path}: no frame {frame_name!r} (frames: {known})") from None
-        except ValueError as exc:
-            raise ValueError(f"DBC {dbc_path}: {exc}") from exc
-    return frames[0], frames[1], frames[2]
 
 
 def open_can_bus(
@@ -216,10 +123,11 @@ class CanRover:
         pose_rate_hz: pose publication rate [Hz].
         cmd_timeout_s: stop if no valid command arrives for this long [s, sim time].
         clock: the simulator clock.
-        layout: frame and signal names.
+        layout: frame and signal names (the daemon's config section is one too).
 
     Raises:
-        ValueError: bad rate/timeout, or the DBC does not carry the layout.
+        ValueError: bad rate/timeout; CanLayoutError (a ValueError): the DBC does
+            not carry the layout, every problem named with its setting.
     """
 
     def __init__(
@@ -231,7 +139,7 @@ class CanRover:
         pose_rate_hz: float = 50.0,
         cmd_timeout_s: float = 0.5,
         clock: Clock,
-        layout: CanRoverLayout | None = None,
+        layout: CanSignalNames | None = None,
     ) -> None:
         if not (math.isfinite(pose_rate_hz) and 0.0 < pose_rate_hz <= 1000.0):
             raise ValueError(f"pose_rate_hz must be within (0, 1000], got {pose_rate_hz}")
@@ -239,8 +147,10 @@ class CanRover:
             raise ValueError(f"cmd_timeout_s must be a finite number > 0, got {cmd_timeout_s}")
         self.plant = plant
         self.bus = bus
-        self.layout = layout or CanRoverLayout()
-        self.pose_xy, self.pose_theta, self.command = load_rover_frames(dbc_path, self.layout)
+        self.frames = load_frames(CanLayout.from_names(layout or CanSignalNames(), dbc_path))
+        self.layout = self.frames.layout
+        self.pose_xy, self.pose_theta, self.command = (
+            self.frames.pose_xy, self.frames.pose_theta, self.frames.command)
         self.pose_rate_hz = pose_rate_hz
         self.cmd_timeout_s = cmd_timeout_s
         self.clock = clock
@@ -299,22 +209,13 @@ class CanRover:
             self.plant.command(STOP, now_s)
 
     def _pose_frames(self, m: Measurement) -> tuple[bytes, bytes]:
-        lay = self.layout
-        measured = {"v_mps": m.v, "w_rad_s": m.w}
-        named = (
-            (self.pose_xy, {lay.x_signal: m.pose.x, lay.y_signal: m.pose.y}),
-            (self.pose_theta, {lay.theta_signal: m.pose.theta}),
-        )
-        out = []
-        for frame, values in named:
-            others = {n: measured.get(n, 0.0) for n in frame.other_signals(*values)}
-            out.append(frame.encode({**others, **values}, self._tx_counter))
-        return out[0], out[1]
+        measured = dict(zip(MEASURED_SIGNALS, (m.v, m.w), strict=True))
+        return self.frames.encode_pose(m.pose, self._tx_counter, measured)
 
     def _publish(self, m: Measurement, now_s: float) -> None:
         try:
             frames = self._pose_frames(m)
-        except ValueError:
+        except CanEncodeError:
             self.counters.encode_errors += 1
             return
         self._tx_counter = (self._tx_counter + 1) % COUNTER_MODULO
@@ -334,7 +235,7 @@ class CanRover:
         out[bit // 8] ^= 1 << (bit % 8)
         return bytes(out)
 
-    def _send(self, frame: _Frame, data: bytes) -> None:
+    def _send(self, frame: ProtectedFrame, data: bytes) -> None:
         msg = can.Message(
             arbitration_id=frame.frame_id, is_extended_id=frame.is_extended, data=data
         )
@@ -365,7 +266,7 @@ class CanRover:
     def _decode_command(self, data: bytes) -> Command | None:
         try:
             counter, values = self.command.verify(data)
-        except _FrameError as exc:
+        except FrameCheckError as exc:
             setattr(self.counters, exc.reason, getattr(self.counters, exc.reason) + 1)
             return None
         verdict = self._cmd_check.check(counter)
@@ -374,10 +275,7 @@ class CanRover:
             return None
         if verdict is CounterVerdict.SKIPPED:
             self.counters.counter_gaps += 1
-        lay = self.layout
-        if values[lay.enable_signal] == 0.0:
-            return STOP
-        cmd = Command(values[lay.v_signal], values[lay.w_signal])
+        cmd = self.frames.command_from(values)
         if not cmd.is_finite():
             self.counters.malformed_frames += 1
             return None

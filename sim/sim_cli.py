@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import importlib.resources
 import logging
 import math
 import signal
@@ -19,6 +18,7 @@ from pathlib import Path
 
 from neurotrack.geometry import Pose
 from neurotrack.link.ardupilot import SELECTABLE_MODES
+from neurotrack.link.canframe import DEFAULT_DBC_PATH
 from neurotrack.link.geodesy import check_latlon
 from neurotrack.link.signing import read_signing_key
 from neurotrack.link.urls import LinkUrlError, parse_link_url
@@ -30,7 +30,6 @@ from .plant import PlantConfig, SensorModel
 from .runner import CanOptions, SimOptions, Simulator
 
 DEFAULT_MAVLINK = "udpout:127.0.0.1:14550"
-DEFAULT_DBC = Path(str(importlib.resources.files("neurotrack").joinpath("data", "rover.dbc")))
 _LOOPBACK_CAN = {"virtual", "udp_multicast"}
 
 
@@ -107,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
                       f"{DEFAULT_MAVLINK})")
     link.add_argument("--can-interface", metavar="I", help="python-can interface (e.g. socketcan)")
     link.add_argument("--can-channel", metavar="C", help="python-can channel (e.g. vcan0)")
-    link.add_argument("--dbc", type=Path, default=DEFAULT_DBC, metavar="F",
+    link.add_argument("--dbc", type=Path, default=DEFAULT_DBC_PATH, metavar="F",
                       help="CAN frame layout (default deploy/rover.dbc)")
     link.add_argument("--can-pose-hz", type=_positive, default=50.0, metavar="HZ")
     link.add_argument("--signing-key", type=Path, metavar="FILE",

@@ -7,6 +7,10 @@ drift into two copies that disagree:
 
 * :mod:`.clock`: the scaled (real or accelerated) monotonic clock and the fake
   clock of the unit tests.
+* :mod:`.canframe`: the protected CAN frames over the DBC (cantools): layout checks,
+  encode (non-finite or out-of-range values refused) and verify, the pose pair and
+  the command; :mod:`.canlayout` the frame and signal names (no cantools import);
+  :mod:`.e2e` the rolling counter and CRC-8 SAE J1850 (pure).
 * :mod:`.signing`: the MAVLink 2 signing-key file rule (64 hex digits or exactly
   32 raw bytes, files capped at 1 KB).
 * :mod:`.urls`: the one link-URL grammar (``udpin:``, ``udpout:``, ``tcp:``, ``tcpin:``,

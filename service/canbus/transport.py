@@ -4,8 +4,9 @@ A CAN rover has no autopilot: a localisation node sends the pose as two frames
 (``POSE_XY`` and ``POSE_THETA`` in ``deploy/rover.dbc``, paired by equal
 rolling counter) and a motor controller takes ``VEL_CMD`` (v, w, enable). Every
 frame carries a 4-bit rolling counter and a CRC-8 SAE J1850 over its id and
-payload (:mod:`neurotrack.e2e`). Frame and signal names come from
-:class:`CanLayout`, checked against the DBC when the codec is built.
+payload. Frame and signal names come from a
+:class:`neurotrack.link.canframe.CanLayout`, checked against the DBC when the codec is
+built; the frames are encoded and checked by the link layer, as in the simulator.
 
 What is rejected (each rejected pose frame counts once in
 ``counters.poses_rejected``, plus one named counter in ``counters.extra``):
@@ -39,16 +40,17 @@ from __future__ import annotations
 import asyncio
 import math
 import os
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Final
 
 import can
 
 from neurotrack.geometry import Command
+from neurotrack.link.canframe import CanLayout, CanLayoutError
 from neurotrack.link.clock import Clock, ScaledClock
 
 from ..transports.base import LinkEvent, PoseSample, Transport, TransportError, VehicleStatus
-from .codec import CanCodec, CanLayout, CanLayoutError
+from .codec import CanCodec
 
 if TYPE_CHECKING:
     from ..config import Config
@@ -189,11 +191,7 @@ class CanTransport(Transport):
 
         url = config.link_url
         section = config.can
-        names = {
-            f.name: getattr(section, f.name) for f in fields(CanLayout) if f.name != "dbc_path"
-        }
-        dbc_path = str(section.dbc_path) if section.dbc_path is not None else CanLayout().dbc_path
-        layout = CanLayout(dbc_path=dbc_path, **names)
+        layout = CanLayout.from_names(section, section.dbc_path)
         bus = CanBusSettings(url.interface, url.channel, section.bitrate)
         try:
             return cls(bus, layout=layout, clock=clock)

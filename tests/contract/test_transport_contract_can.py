@@ -1,11 +1,11 @@
 """The transport contract against CanTransport, on python-can's in-process ``virtual`` bus.
 
 The peer is the rover end of the bus. It encodes and decodes frames with the
-simulator's DBC code (``neurotrack.sim.can_rover.load_rover_frames``), which
-shares nothing with the daemon's codec but ``neurotrack.e2e`` and the DBC
-file. On CAN the pose stream is the link's heartbeat: the peer's ``start()``
-sends one pose, which opens the transport (and is not delivered: ``recv()``
-yields the poses after ``open()``).
+shared frame code both ends use (``neurotrack.link.canframe``, as the simulated rover
+does), and none of the daemon's pairing and counter logic; the wire format itself is
+pinned to fixed bytes in tests/unit/test_can_frames_pinned.py. On CAN the pose stream
+is the link's heartbeat: the peer's ``start()`` sends one pose, which opens the
+transport (and is not delivered: ``recv()`` yields the poses after ``open()``).
 """
 
 from __future__ import annotations
@@ -19,15 +19,15 @@ import can
 import pytest
 from neurotrack.service.canbus.transport import CanBusSettings, CanTransport
 from neurotrack.service.transports.base import PoseSample, Transport, VehicleStatus
-from neurotrack.sim.can_rover import DEFAULT_DBC_PATH, CanRoverLayout, load_rover_frames
 
 from neurotrack.geometry import Command, Pose
+from neurotrack.link.canframe import CanLayout, load_frames
 from neurotrack.link.clock import ScaledClock
 from tests.contract.test_transport_contract import PeerCommand, TransportContract, TransportPeer
 
 
 class CanRoverPeer(TransportPeer):
-    """The rover end: pose frames out, VEL_CMD frames in, encoded by the sim's DBC code."""
+    """The rover end: pose frames out, VEL_CMD frames in, encoded by the shared frames."""
 
     pose_tolerance_m = 0.0005 + 1e-9  # 1 mm LSB, rounded
     heading_tolerance_rad = 0.00005 + 1e-9  # 0.1 mrad LSB, rounded
@@ -35,7 +35,8 @@ class CanRoverPeer(TransportPeer):
     def __init__(self, channel: str, ready: Callable[[], bool]) -> None:
         self.bus = can.Bus(interface="virtual", channel=channel)
         self._ready = ready
-        self.xy, self.theta, self.command = load_rover_frames(DEFAULT_DBC_PATH, CanRoverLayout())
+        frames = load_frames(CanLayout())
+        self.xy, self.theta, self.command = frames.pose_xy, frames.pose_theta, frames.command
         self._counter = 0
         self._stopped = False
 

@@ -21,9 +21,9 @@ from neurotrack.sim.can_rover import CanRover, open_can_bus
 from neurotrack.sim.faults import Fault, FaultSchedule
 from neurotrack.sim.plant import Plant, PlantConfig
 
-from neurotrack.e2e import frame_crc
 from neurotrack.geometry import Command, Pose
 from neurotrack.link.clock import ScaledClock
+from neurotrack.link.e2e import frame_crc
 
 CHANNEL = "vcan0"
 

@@ -17,11 +17,11 @@ from typing import Any
 import can
 import pytest
 from neurotrack.sim.runner import CanOptions, SimOptions, Simulator
-from neurotrack.sim.sim_cli import DEFAULT_DBC
 from pymavlink import mavutil
 
-from neurotrack.e2e import frame_crc
+from neurotrack.link.canframe import DEFAULT_DBC_PATH
 from neurotrack.link.clock import ScaledClock
+from neurotrack.link.e2e import frame_crc
 
 mavlink: Any = mavutil.mavlink
 
@@ -165,7 +165,7 @@ async def test_a_can_only_simulator_publishes_poses_and_obeys_velocity_commands(
     tmp_path: Path,
 ) -> None:
     channel = f"nt-sim-{uuid.uuid4().hex[:12]}"
-    options = SimOptions(vehicle=None, can=CanOptions("virtual", channel, DEFAULT_DBC),
+    options = SimOptions(vehicle=None, can=CanOptions("virtual", channel, DEFAULT_DBC_PATH),
                          speedup=5.0, log_path=tmp_path / "truth.csv")
     sim = Simulator(options, ScaledClock(5.0))
     stop = asyncio.Event()

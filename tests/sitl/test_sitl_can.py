@@ -19,7 +19,6 @@ from pathlib import Path
 
 import can
 import pytest
-from neurotrack.service.canbus.codec import CanLayout
 from neurotrack.service.canbus.transport import CanBusSettings, CanTransport
 from neurotrack.service.config import Config, load_config
 from neurotrack.service.control.safety import State
@@ -28,13 +27,14 @@ from neurotrack.service.mission.model import build_mission
 from neurotrack.service.mission.protocol import MissionItem
 from neurotrack.service.mission.store import MissionStore
 from neurotrack.service.transports.base import PoseSample, TransportError, VehicleStatus
-from neurotrack.sim.can_rover import CanRover, CanRoverLayout, open_can_bus
+from neurotrack.sim.can_rover import CanRover, open_can_bus
 from neurotrack.sim.faults import Fault, FaultSchedule
 from neurotrack.sim.plant import Plant, PlantConfig, StepRecord
 
-from neurotrack.e2e import frame_crc
 from neurotrack.geometry import Command, Pose
+from neurotrack.link.canframe import CanLayout
 from neurotrack.link.clock import FakeClock, ScaledClock
+from neurotrack.link.e2e import frame_crc
 
 pytestmark = pytest.mark.sitl
 
@@ -545,7 +545,7 @@ async def test_a_custom_dbc_with_other_names_ids_and_crc_position_works_end_to_e
     rover_bus = open_can_bus("virtual", channel)
     plant = make_plant(start=Pose(-12.34, 56.78, -1.0))
     rover = CanRover(plant, rover_bus, dbc_path=dbc, clock=clock,
-                     layout=CanRoverLayout(**_CUSTOM_NAMES))  # fmt: skip
+                     layout=CanLayout(**_CUSTOM_NAMES))  # fmt: skip
     transport = CanTransport(
         CanBusSettings("virtual", channel),
         layout=CanLayout(dbc_path=str(dbc), **_CUSTOM_NAMES),

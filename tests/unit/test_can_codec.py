@@ -1,8 +1,9 @@
-"""The CAN codecs of both ends: round trips, CRC and counter rules, DBC validation.
+"""The CAN frames of both ends: round trips, CRC and counter rules, DBC validation.
 
-The daemon's codec (``neurotrack.service.canbus.codec``) and the
-simulated rover's (``neurotrack.sim.can_rover``) are separate code, as the two
-ends of a real bus are; these tests pin each and check that they agree.
+Both ends encode and check frames with the link layer's ``neurotrack.link.canframe``;
+the daemon's codec (``neurotrack.service.canbus.codec``) adds pairing and counters,
+the simulated rover (``neurotrack.sim.can_rover``) its command handling. The wire
+format itself is pinned to fixed bytes in test_can_frames_pinned.py.
 """
 
 from __future__ import annotations
@@ -13,20 +14,25 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from neurotrack.service.canbus.codec import (
-    DEFAULT_DBC_PATH,
-    CanCodec,
-    CanLayout,
-    CanLayoutError,
-)
+from neurotrack.service.canbus.codec import CanCodec
 from neurotrack.service.canbus.transport import CanTransport
 from neurotrack.service.config import CanConfig, Config, LinkConfig
 from neurotrack.service.errors import ConfigError
 from neurotrack.service.transports.base import TransportCounters
-from neurotrack.sim.can_rover import CanRoverLayout, load_rover_frames
+from neurotrack.sim.can_rover import CanRover
+from neurotrack.sim.plant import Plant, PlantConfig
 
-from neurotrack.e2e import frame_crc
 from neurotrack.geometry import Command, Pose
+from neurotrack.link.canframe import (
+    DEFAULT_DBC_PATH,
+    CanEncodeError,
+    CanLayout,
+    CanLayoutError,
+    ProtectedFrame,
+    load_frames,
+)
+from neurotrack.link.clock import FakeClock
+from neurotrack.link.e2e import frame_crc
 
 XY_ID, THETA_ID, CMD_ID = 0x110, 0x111, 0x120
 POS_LSB_M = 0.001
@@ -37,6 +43,11 @@ SPEED_LSB = 0.001
 def make_codec(**layout: str) -> tuple[CanCodec, TransportCounters]:
     counters = TransportCounters()
     return CanCodec(CanLayout(**layout), counters), counters
+
+
+def rover_frames() -> tuple[ProtectedFrame, ProtectedFrame, ProtectedFrame]:
+    frames = load_frames(CanLayout())
+    return frames.pose_xy, frames.pose_theta, frames.command
 
 
 def feed_pose(codec: CanCodec, pose: Pose, counter: int, now_s: float = 0.0) -> Pose | None:
@@ -127,7 +138,7 @@ def test_the_crc_covers_the_frame_id() -> None:
     assert codec.feed(XY_ID, False, theta, 0.0) is None
     assert counters.extra == {"crc_errors": 2}
     # The sim rover rejects a command payload that arrives on a pose id, and vice versa.
-    _, _, sim_cmd = load_rover_frames(DEFAULT_DBC_PATH, CanRoverLayout())
+    _, _, sim_cmd = rover_frames()
     assert sim_cmd.verify(codec.encode_command(Command(0.2, 0.0)))[1]["v_mps"] == pytest.approx(0.2)
     assert frame_crc(CMD_ID, xy) != xy[7]
 
@@ -202,14 +213,14 @@ def test_values_outside_the_dbc_range_are_refused_at_encode_time() -> None:
 
 
 def test_the_rover_refuses_out_of_range_poses_at_encode_time() -> None:
-    xy, _, _ = load_rover_frames(DEFAULT_DBC_PATH, CanRoverLayout())
+    xy, _, _ = rover_frames()
     with pytest.raises(ValueError, match="y_m"):
         xy.encode({"x_m": 0.0, "y_m": -9000.0}, 0)
 
 
 def test_rover_pose_frames_decode_in_the_daemon_and_daemon_commands_in_the_rover() -> None:
     codec, counters = make_codec()
-    xy, theta, cmd = load_rover_frames(DEFAULT_DBC_PATH, CanRoverLayout())
+    xy, theta, cmd = rover_frames()
     xy_data = xy.encode({"x_m": -4.25, "y_m": 100.5}, 7)
     theta_data = theta.encode({"theta_rad": 3.1, "v_mps": 0.5, "w_rad_s": -0.25}, 7)
     assert codec.feed(XY_ID, False, xy_data, 0.0) is None
@@ -261,15 +272,43 @@ def test_a_crc_that_is_not_a_whole_byte_and_a_short_counter_are_refused(tmp_path
     assert "'VEL_CMD' is not in the DBC" in problems["command_frame"]
 
 
-def test_the_rover_names_what_its_dbc_is_missing(tmp_path: Path) -> None:
+def test_the_rover_refuses_a_dbc_without_its_layout_naming_every_setting(tmp_path: Path) -> None:
+    # The same checks and messages as the daemon's (the sim's own copy named only the
+    # first problem and did not check that the CRC and counter are unscaled).
     dbc = tmp_path / "bad.dbc"
     dbc.write_text(_BAD_DBC)
-    with pytest.raises(ValueError, match=r"POSE_XY\.crc must be one whole byte"):
-        load_rover_frames(dbc, CanRoverLayout())
-    with pytest.raises(ValueError, match="no frame 'DRIVE'"):
-        load_rover_frames(DEFAULT_DBC_PATH, CanRoverLayout(command_frame="DRIVE"))
-    with pytest.raises(ValueError, match="no signal"):
-        load_rover_frames(DEFAULT_DBC_PATH, CanRoverLayout(enable_signal="armed"))
+    plant = Plant(PlantConfig())
+    with pytest.raises(CanLayoutError) as info:
+        CanRover(plant, None, dbc_path=dbc, clock=FakeClock())  # type: ignore[arg-type]
+    assert [key for key, _ in info.value.problems] == ["crc_signal", "counter_signal",
+                                                       "command_frame"]
+    with pytest.raises(CanLayoutError, match="'DRIVE' is not in the DBC"):
+        CanRover(plant, None, clock=FakeClock(),  # type: ignore[arg-type]
+                 layout=CanLayout(command_frame="DRIVE"))
+
+
+def test_a_non_finite_value_is_refused_at_encode_time_by_both_ends() -> None:
+    # cantools raises OverflowError for inf, which neither old copy caught: the sim's
+    # pose publisher would have died on an infinite pose.
+    xy, theta, _ = rover_frames()
+    for value in (math.inf, -math.inf, math.nan):
+        with pytest.raises(CanEncodeError, match="non-finite x_m"):
+            xy.encode({"x_m": value, "y_m": 0.0}, 0)
+    with pytest.raises(CanEncodeError, match="non-finite"):
+        theta.encode({"theta_rad": 0.0, "v_mps": math.inf, "w_rad_s": 0.0}, 0)
+
+
+def test_a_value_beyond_the_raw_bits_is_refused_even_when_the_dbc_names_no_range(
+        tmp_path: Path) -> None:
+    dbc = tmp_path / "norange.dbc"
+    dbc.write_text(DEFAULT_DBC_PATH.read_text().replace(
+        'SG_ v_mps : 0|16@1- (0.001,0) [-32.768|32.767] "m/s" ROVER',
+        'SG_ v_mps : 0|16@1- (0.001,0) [0|0] "m/s" ROVER'))
+    codec, _ = make_codec(dbc_path=str(dbc))
+    assert codec.command.verify(codec.encode_command(Command(32.767, 0.0)))[1]["v_mps"] == (
+        pytest.approx(32.767))
+    with pytest.raises(CanEncodeError, match="VEL_CMD"):  # 40000 does not fit 16 bits
+        codec.encode_command(Command(40.0, 0.0))
 
 
 def test_an_unreadable_dbc_is_reported_with_its_path(tmp_path: Path) -> None:

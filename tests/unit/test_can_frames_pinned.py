@@ -18,12 +18,12 @@ AUTOSAR CRC library's test vectors.
 from __future__ import annotations
 
 import pytest
-from neurotrack.service.canbus.codec import DEFAULT_DBC_PATH, CanCodec, CanLayout
+from neurotrack.service.canbus.codec import CanCodec
 from neurotrack.service.transports.base import TransportCounters
-from neurotrack.sim.can_rover import CanRoverLayout, load_rover_frames
 
-from neurotrack.e2e import crc8_sae_j1850, frame_crc
 from neurotrack.geometry import Command, Pose
+from neurotrack.link.canframe import CanLayout, load_frames
+from neurotrack.link.e2e import crc8_sae_j1850, frame_crc
 
 XY_ID, THETA_ID, CMD_ID = 0x110, 0x111, 0x120
 
@@ -94,17 +94,22 @@ def test_the_daemon_s_rover_view_writes_the_pinned_pose_frames() -> None:
         POSE_XY_BYTES, POSE_THETA_BYTES)
 
 
-# -- the simulated rover's end (neurotrack.sim.can_rover) -------------------------
+# -- the simulated rover's end: the shared frames (neurotrack.link.canframe) ------
 
 
 def test_the_rover_sends_pose_frames_as_the_dbc_lays_them_out() -> None:
-    xy, theta, _ = load_rover_frames(DEFAULT_DBC_PATH, CanRoverLayout())
-    assert xy.encode({"x_m": 1.5, "y_m": -2.0}, 5) == POSE_XY_BYTES
-    assert theta.encode({"theta_rad": 1.0, "v_mps": 0.5, "w_rad_s": -0.25}, 5) == (
+    frames = load_frames(CanLayout())
+    assert frames.pose_xy.encode({"x_m": 1.5, "y_m": -2.0}, 5) == POSE_XY_BYTES
+    assert frames.pose_theta.encode({"theta_rad": 1.0, "v_mps": 0.5, "w_rad_s": -0.25}, 5) == (
         POSE_THETA_BYTES)
+    assert frames.encode_pose(Pose(1.5, -2.0, 1.0), 5, {"v_mps": 0.5, "w_rad_s": -0.25}) == (
+        POSE_XY_BYTES, POSE_THETA_BYTES)
 
 
 def test_the_rover_reads_the_pinned_vel_cmd_frames() -> None:
-    _, _, cmd = load_rover_frames(DEFAULT_DBC_PATH, CanRoverLayout())
+    frames = load_frames(CanLayout())
+    cmd = frames.command
     assert cmd.verify(VEL_CMD_BYTES) == (0, {"v_mps": 0.5, "w_rad_s": 0.4, "enable": 1.0})
     assert cmd.verify(VEL_CMD_STOP_BYTES) == (2, {"v_mps": 0.0, "w_rad_s": 0.0, "enable": 0.0})
+    assert frames.command_from(cmd.verify(VEL_CMD_BYTES)[1]) == Command(0.5, 0.4)
+    assert frames.command_from(cmd.verify(VEL_CMD_STOP_BYTES)[1]) == Command(0.0, 0.0)

@@ -1,8 +1,9 @@
 """The names of the CAN frames and signals that carry the pose and the command (pure).
 
-One definition for the three places that need them: the daemon's config section
-(``service.config.CanConfig``), the daemon's codec (``service.canbus.codec.
-CanLayout``) and the simulated rover (``sim.can_rover.CanRoverLayout``). The defaults
+One definition for the places that need them: the daemon's config section
+(``service.config.CanConfig``), the shared frame code (``neurotrack.link.canframe.
+CanLayout``, names plus the DBC) and the simulated rover. It has no cantools import,
+so the config (read by every daemon, CAN or not) does not load cantools. The defaults
 are the names in the packaged DBC (``neurotrack/data/rover.dbc``, linked from
 ``deploy/rover.dbc``); other hardware names its own in the config. Whether a DBC
 really carries these frames and signals is checked where the DBC is loaded.

@@ -5,8 +5,9 @@ SAE J1850 (polynomial 0x1D, initial value 0xFF, final XOR 0xFF, no reflection;
 check value 0x4B for b"123456789"). The CRC covers the frame id as two
 little-endian bytes followed by every payload byte except the CRC byte itself,
 so a frame with a good CRC on the wrong id is still caught. The daemon and the
-simulator both protect and verify frames with this module, so they cannot
-disagree.
+simulator both protect and verify frames with this module (through
+:mod:`.canframe`), so they cannot disagree. Pure arithmetic; it lives in the link
+layer, not the core, because it is a fact of the wire, not control math.
 """
 
 from __future__ import annotations
