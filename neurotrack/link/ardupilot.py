@@ -1,7 +1,7 @@
 """ArduPilot Rover as a companion computer sees it: identities, modes, setpoints, stream rates.
 
 The facts the daemon relies on and the simulator reproduces, in one place
-(../shared/PROTOCOL_NOTES.md has the sources; every number here was also seen on
+(docs/PROTOCOL_NOTES.md has the sources; every number here was also seen on
 ArduPilot's own Rover SITL, /work/shared/ardupilot):
 
 * Identities: the autopilot is sysid 1 / compid 1 (MAV_COMP_ID_AUTOPILOT1); a
