@@ -74,6 +74,7 @@ MISSION_POLL_HZ = 20.0
 #: How often the signing replay window is saved when it changed [s]. The MAVLink
 #: signing spec asks for at least once a minute and at shutdown.
 SIGNING_SAVE_PERIOD_S = 10.0
+GCS_SYSTEM_ID = 255
 STATUS_PERIOD_S = 1.0  # real seconds between STATUS= updates
 SHUTDOWN_STOP_SETPOINTS = 5  # zero setpoints sent on the way out
 SHUTDOWN_STOP_PERIOD_S = 0.02  # real seconds between them
@@ -137,6 +138,13 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
         poses=PoseGate(params), safety=SafetyMonitor(params),
         reference=MissionReference(path_limits, path.max_lead_m, defer_builds=defer_builds),
         tracker=tracker, limiter=CommandLimiter(rover_limits), hold_after_s=hold_after_s)
+
+
+def _from_ground_station(msg: MavMessage) -> bool:
+    """A ground station's message (sysid 255, the QGC/MAVProxy/Mission Planner default):
+    its address is pinned in the GCS link's reply table. With signing, every signed
+    sender is trusted instead (``MavlinkLink``)."""
+    return bool(msg.get_srcSystem() == GCS_SYSTEM_ID)
 
 
 class Daemon:
@@ -208,7 +216,8 @@ class Daemon:
         assert url is not None
         return MavlinkLink(url.pymavlink, name="gcs", source_system=self.config.link.system_id,
                            source_component=self.config.link.component_id,
-                           signing_key=self.config.signing_key, clock=self.clock.now)
+                           signing_key=self.config.signing_key, clock=self.clock.now,
+                           trusted=_from_ground_station)
 
     def _make_telemetry(self) -> Telemetry | None:
         if not self.links:

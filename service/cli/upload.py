@@ -98,7 +98,7 @@ def _mission_parser() -> argparse.ArgumentParser:
     _common(down)
     _common(sub.add_parser("clear", help="clear the mission"))
     current = sub.add_parser("set-current", help="start the mission from item SEQ")
-    current.add_argument("seq", type=int)
+    current.add_argument("seq", type=_item_seq)
     _common(current)
     return parser
 
@@ -195,6 +195,14 @@ def describe(items: Sequence[MissionItem]) -> str:
         role = "home" if it.is_home else f"cmd {it.command}"
         lines.append(f"  {it.seq:4d}  {role:7s}  {where}")
     return "\n".join(lines)
+
+
+def _item_seq(text: str) -> int:
+    """A mission item number: 0 .. 65535 (MISSION_SET_CURRENT's uint16), ASCII digits."""
+    if not (text.isascii() and text.isdigit()) or int(text) > 0xFFFF:
+        raise argparse.ArgumentTypeError(
+            f"must be an item number 0..65535, got {text[:80]!r}")
+    return int(text)
 
 
 class _Connection:

@@ -19,6 +19,15 @@ inject it and cannot sign; it carries no command and we act on none of it).
 Heartbeats, poses, commands and mission traffic must be signed. Everything refused
 is counted (``rejected_unsigned``, ``rejected_bad_signature``).
 
+Containment: a handler that raises on a message never stops the link or the
+other handlers. The exception is counted (``handler_errors``), logged with its
+traceback the first time for each (handler, message, exception) kind and then
+once per :data:`FAULT_LOG_INTERVAL_S` with the count since, and the sender gets
+the protocol's refusal when the message asked for an answer addressed to us:
+COMMAND_ACK(MAV_RESULT_FAILED) for COMMAND_LONG/INT, MISSION_ACK(MAV_MISSION_ERROR)
+for the mission protocol. Every handler gets this for free; handlers still
+answer bad values themselves with the specific refusal.
+
 The link sends its own HEARTBEAT (by default MAV_TYPE_ONBOARD_CONTROLLER,
 MAV_AUTOPILOT_INVALID) right after opening and then at ``heartbeat_rate_hz``.
 """
@@ -41,7 +50,7 @@ from neurotrack.link.urls import LinkUrl, parse_link_url
 
 from ..transports.base import TransportError
 from .replay import ReplayWindow, window_for
-from .wire import Wire, make_wire
+from .wire import ACCEPTED, NOTHING, TRUSTED, UdpWire, Wire, make_wire
 
 __all__ = [
     "UNSIGNED_ALLOWED_IDS",
@@ -60,6 +69,13 @@ MessageHandler = Callable[[MavMessage, "MavlinkLink"], None]
 UNSIGNED_ALLOWED_IDS: frozenset[int] = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS})
 
 SIGNING_KEY_LEN = 32
+#: A handler fault of one kind is logged at most once per this many seconds [s].
+FAULT_LOG_INTERVAL_S = 60.0
+_COMMANDS = frozenset({"COMMAND_LONG", "COMMAND_INT"})
+_MISSION_REQUESTS = frozenset({
+    "MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_CLEAR_ALL",
+    "MISSION_REQUEST_LIST", "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_SET_CURRENT",
+})
 
 
 class _MAVLink(mavlink2.MAVLink):  # type: ignore[misc]  # pymavlink ships no type hints
@@ -119,6 +135,7 @@ class MavlinkLink:
         clock: Callable[[], float] = time.monotonic,
         heartbeat_rate_hz: float = 1.0,
         mav_type: int = mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+        trusted: Callable[[MavMessage], bool] | None = None,
     ) -> None:
         self.name = name
         if isinstance(url, LinkUrl):
@@ -137,6 +154,10 @@ class MavlinkLink:
             raise ValueError(
                 f"link {name!r}: heartbeat_rate_hz must be >= 0, got {heartbeat_rate_hz}"
             )
+        # Whose messages pin their sender's address in a udpin link's reply table:
+        # with signing every accepted message is signed, so trusted; else the owner's
+        # rule (the transport trusts the configured autopilot's sysid/compid).
+        self._trusted = trusted
         self.counters: Counter[str] = Counter()
         self.mav: Any = _MAVLink(_WireFile(self), source_system, source_component)
         self.mav.robust_parsing = True
@@ -148,7 +169,11 @@ class MavlinkLink:
         self._mav_type = mav_type
         self._handlers: list[MessageHandler] = []
         self._last_heard: dict[tuple[int, int], float] = {}
+        # (handler, message type, exception type) -> (last logged at [s], suppressed since)
+        self._faults: dict[tuple[str, str, str], tuple[float, int]] = {}
         self._wire: Wire | None = None
+        self._reply_to: Any = None  # where the datagram being dispatched came from
+        self.source: Any = None  # the same, for handlers (a UDP (host, port), or None)
         self._tasks: set[asyncio.Task[None]] = set()
         self._state = "new"  # new -> open -> closed
 
@@ -237,6 +262,16 @@ class MavlinkLink:
             replay.note_sent(self.mav.signing.timestamp)
         self.counters["messages_sent"] += 1
 
+    def send_to(self, msg: MavMessage, source: Any) -> None:
+        """Send ``msg`` to one sender only (``source`` as :attr:`source` gave it while its
+        message was handled): a reply that other peers must not see, such as a refusal
+        to a second ground station using the same ids. Elsewhere as :meth:`send`."""
+        self._reply_to = source
+        try:
+            self.send(msg)
+        finally:
+            self._reply_to = None
+
     def send_heartbeat(self) -> None:
         """Send one HEARTBEAT announcing ``mav_type`` (autopilot INVALID, state ACTIVE)."""
         self.send(
@@ -251,7 +286,7 @@ class MavlinkLink:
         Returns:
             True if at least one message was accepted and dispatched.
         """
-        return self._on_bytes(data)
+        return self._on_bytes(data, None) != NOTHING
 
     def last_heard_s(self, system: int, component: int) -> float | None:
         """Clock time [s] of the last accepted message from (system, component)."""
@@ -278,16 +313,22 @@ class MavlinkLink:
         if self._wire is None:
             self.counters["send_while_closed"] += 1
             return
-        self._wire.write(frame)
+        if self._reply_to is not None and isinstance(self._wire, UdpWire):
+            self._wire.write_to(frame, self._reply_to)
+        else:
+            self._wire.write(frame)
 
-    def _on_bytes(self, data: bytes) -> bool:
+    def _on_bytes(self, data: bytes, source: Any = None) -> int:
         """Parse received bytes and dispatch every message they complete.
 
         Returns:
-            True if at least one message was accepted (valid, and signed if required).
+            ``wire.TRUSTED`` if a message from a trusted source was accepted, else
+            ``wire.ACCEPTED`` if any was (valid, and signed if required), else
+            ``wire.NOTHING``.
         """
         chunk = data
-        accepted = False
+        accepted = NOTHING
+        self.source = source
         while True:
             signing = self.mav.signing
             rejected_before = signing.reject_count
@@ -300,27 +341,64 @@ class MavlinkLink:
                 bad = signing.badsig_count != badsig_before
                 self.counters["rejected_bad_signature" if bad else "rejected_unsigned"] += 1
                 continue
-            accepted = self._accept(msg) or accepted
+            accepted = max(self._accept(msg), accepted)
 
-    def _accept(self, msg: MavMessage) -> bool:
+    def _accept(self, msg: MavMessage) -> int:
         msg_id = msg.get_msgId()
         if msg_id < 0:  # BAD_DATA (-1) or a message unknown to the dialect
             self.counters["bad_data" if msg.get_type() == "BAD_DATA" else "unknown_messages"] += 1
-            return False
+            return NOTHING
         if self._signing_key is not None and not msg.get_signed() and (
             msg_id not in UNSIGNED_ALLOWED_IDS
         ):
             self.counters["rejected_unsigned"] += 1  # pymavlink should have refused it already
-            return False
+            return NOTHING
         self.counters["messages_received"] += 1
         self._last_heard[(msg.get_srcSystem(), msg.get_srcComponent())] = self._clock()
         for handler in list(self._handlers):
             try:
                 handler(msg, self)
-            except Exception:
-                self.counters["handler_errors"] += 1
-                log.exception("link %s: handler %r failed on %s", self.name, handler, msg)
-        return True
+            except Exception as exc:  # contained per message (module docstring)
+                self._contain(handler, msg, exc)
+        if self._signing_key is not None:
+            return TRUSTED if msg.get_signed() else ACCEPTED
+        return TRUSTED if self._trusted is not None and self._trusted(msg) else ACCEPTED
+
+    def _contain(self, handler: MessageHandler, msg: MavMessage, exc: Exception) -> None:
+        """Count, log (rate-limited per kind) and refuse a message a handler failed on."""
+        self.counters["handler_errors"] += 1
+        name = getattr(handler, "__qualname__", type(handler).__name__)
+        kind = (name, msg.get_type(), type(exc).__name__)
+        now = self._clock()
+        logged = self._faults.get(kind)
+        if logged is None or now - logged[0] >= FAULT_LOG_INTERVAL_S:
+            since = f" ({logged[1]} more since the last report)" if logged else ""
+            log.error("link %s: handler %s failed on %s: %s: %s%s", self.name, name,
+                      msg.get_type(), type(exc).__name__, str(exc)[:80], since,
+                      exc_info=exc if logged is None else None)
+            self._faults[kind] = (now, 0)
+        else:
+            self._faults[kind] = (logged[0], logged[1] + 1)
+        try:
+            self._refuse(msg)
+        except Exception:  # a refusal that cannot be packed must not escape either
+            self.counters["refusal_errors"] += 1
+
+    def _refuse(self, msg: MavMessage) -> None:
+        """The protocol's 'failed' answer to a request addressed to us, if it has one."""
+        ours = (self.mav.srcSystem, self.mav.srcComponent)
+        target = (getattr(msg, "target_system", None), getattr(msg, "target_component", None))
+        if target != ours:
+            return
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        kind = msg.get_type()
+        if kind in _COMMANDS:
+            self.send(mavlink2.MAVLink_command_ack_message(
+                int(msg.command), mavlink2.MAV_RESULT_FAILED, 0, 0, *src))
+        elif kind in _MISSION_REQUESTS:
+            mission_type = int(getattr(msg, "mission_type", 0))
+            self.send(mavlink2.MAVLink_mission_ack_message(
+                *src, mavlink2.MAV_MISSION_ERROR, mission_type))
 
     def _spawn(self, coro: Any) -> None:
         task: asyncio.Task[None] = asyncio.get_running_loop().create_task(coro)

@@ -149,6 +149,7 @@ class MavlinkTransport(Transport):
     def __init__(self, options: MavlinkTransportOptions) -> None:
         super().__init__()
         self.options = options
+        self._autopilot = (options.autopilot_system, options.autopilot_component)
         self._clock = options.clock
         self.link = MavlinkLink(
             options.url,
@@ -157,9 +158,9 @@ class MavlinkTransport(Transport):
             source_component=options.source_component,
             signing_key=options.signing_key,
             clock=options.clock,
+            trusted=self._from_autopilot,  # its address is pinned in the reply table
         )
         self.link.add_handler(self._on_message)
-        self._autopilot = (options.autopilot_system, options.autopilot_component)
         self._events: asyncio.Queue[object] = asyncio.Queue(maxsize=options.queue_size + 1)
         self._streams = StreamRateMonitor(
             POSE_STREAMS,
@@ -371,11 +372,20 @@ class MavlinkTransport(Transport):
             self._streams.force(now)  # a rebooted ArduPilot streams at 1 Hz again
         self._last_boot_ms = boot_ms
 
+    def _from_autopilot(self, msg: MavMessage) -> bool:
+        return (msg.get_srcSystem(), msg.get_srcComponent()) == self._autopilot
+
     def _on_attitude(self, msg: MavMessage, now: float) -> None:
         self._streams.note(mavlink2.MAVLINK_MSG_ID_ATTITUDE, now)
         boot_ms = int(msg.time_boot_ms)
         self._note_boot_ms(boot_ms, now)
-        self._attitude = (float(msg.yaw), now, boot_ms)
+        yaw = float(msg.yaw)
+        if not math.isfinite(yaw):  # a pose we cannot make: rejected, and no stale yaw kept
+            self._attitude = None
+            self.counters.poses_rejected += 1
+            self.counters.bump("non_finite_pose")
+            return
+        self._attitude = (yaw, now, boot_ms)
 
     def _fresh_yaw(self, boot_ms: int, now: float) -> float | None:
         """The latest ATTITUDE's yaw if it belongs with a position taken at ``boot_ms``."""

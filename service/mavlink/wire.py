@@ -16,7 +16,7 @@ import asyncio
 import contextlib
 import logging
 import os
-from collections import Counter
+from collections import Counter, OrderedDict
 from collections.abc import Callable
 from typing import Any
 
@@ -24,9 +24,14 @@ from neurotrack.link.urls import LinkUrl
 
 log = logging.getLogger(__name__)
 
-BytesCallback = Callable[[bytes], bool]  # returns True if the bytes held an accepted message
+# Returns what the bytes held: NOTHING accepted, an ACCEPTED message, or one from a
+# TRUSTED source (the configured autopilot, a signed sender): see UdpWire.
+# The second argument is the sender's address (a UDP (host, port)), or None.
+BytesCallback = Callable[[bytes, Any], int]
+NOTHING, ACCEPTED, TRUSTED = 0, 1, 2
 
-MAX_UDP_PEERS = 16  # a udpin link replies to at most this many peers (newest kept)
+MAX_UDP_PEERS = 16  # a udpin link replies to at most this many trusted peers
+MAX_UNTRUSTED_PEERS = 8  # ... and this many others; each table least recently heard out
 MAX_WRITE_BUFFER_BYTES = 64 * 1024  # a TCP peer that stops reading loses frames, not memory
 TCP_RECONNECT_S = 1.0  # delay between TCP connection attempts [s]
 
@@ -90,13 +95,23 @@ class _Datagrams(asyncio.DatagramProtocol):
 
 
 class UdpWire(Wire):
-    """udpin (listen; reply to every peer heard) or udpout (send to one address)."""
+    """udpin (listen; reply to every peer heard) or udpout (send to one address).
+
+    A udpin link replies to the peers it heard an accepted message from, in two
+    tables, each least-recently-heard out (every accepted datagram refreshes its
+    peer): trusted peers (a datagram held a message from a trusted source, see
+    ``MavlinkLink(trusted=...)``) and the others. A stranger can only push other
+    strangers out: 16 source ports sending valid heartbeats as sysid 200 no
+    longer evict the autopilot (issue 10, finding 6).
+    """
 
     def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]):
         super().__init__(address, on_bytes, counters)
         self._transport: asyncio.DatagramTransport | None = None
         self._protocol: _Datagrams | None = None
-        self._peers: dict[Any, None] = {}  # insertion-ordered set
+        self._peers: dict[Any, None] = {}  # every reply address: trusted, then untrusted
+        self._trusted: OrderedDict[Any, None] = OrderedDict()
+        self._untrusted: OrderedDict[Any, None] = OrderedDict()
 
     async def start(self) -> None:
         loop = asyncio.get_running_loop()
@@ -116,15 +131,44 @@ class UdpWire(Wire):
         # signing: something correctly signed), so strangers get nothing back. It is
         # added before dispatch, so a handler's immediate reply to its first message
         # (a MISSION_REQUEST answering a MISSION_COUNT) reaches it.
-        new = self.address.scheme == "udpin" and addr not in self._peers
+        if self.address.scheme != "udpin":
+            self._on_bytes(data, addr)
+            return
+        new = addr not in self._peers
         if new:
             self._peers[addr] = None
-        accepted = self._on_bytes(data)
-        if new and not accepted:
-            self._peers.pop(addr, None)
-        elif new:
-            while len(self._peers) > MAX_UDP_PEERS:
-                del self._peers[next(iter(self._peers))]
+        level = self._on_bytes(data, addr)
+        if level == NOTHING:
+            if new:
+                self._peers.pop(addr, None)
+            return
+        if level == TRUSTED:
+            self._untrusted.pop(addr, None)
+            self._refresh(self._trusted, addr, MAX_UDP_PEERS)
+        elif addr not in self._trusted:
+            self._refresh(self._untrusted, addr, MAX_UNTRUSTED_PEERS)
+        self._peers = dict.fromkeys([*self._trusted, *self._untrusted])
+
+    @staticmethod
+    def _refresh(table: OrderedDict[Any, None], addr: Any, limit: int) -> None:
+        table[addr] = None
+        table.move_to_end(addr)
+        while len(table) > limit:
+            table.popitem(last=False)
+
+    @property
+    def peers(self) -> tuple[Any, ...]:
+        """The reply addresses (udpin), trusted first."""
+        return tuple(self._peers)
+
+    def write_to(self, frame: bytes, addr: Any) -> None:
+        """Send one frame to one peer only (a reply to the datagram that came from it)."""
+        if self._transport is None or self._transport.is_closing():
+            self._drop("closed")
+        elif self.address.scheme == "udpout" or addr not in self._peers:
+            self.write(frame)
+        else:
+            self._transport.sendto(frame, addr)
 
     def write(self, frame: bytes) -> None:
         if self._transport is None or self._transport.is_closing():
@@ -166,7 +210,7 @@ class _Stream(asyncio.Protocol):
         self.transport = transport
 
     def data_received(self, data: bytes) -> None:
-        self._on_bytes(data)
+        self._on_bytes(data, None)
 
     def connection_lost(self, exc: Exception | None) -> None:
         self.transport = None
@@ -316,7 +360,7 @@ class SerialWire(Wire):
             self._counters["wire_errors"] += 1
             self._stop_reading()
             return
-        self._on_bytes(data)
+        self._on_bytes(data, None)
 
     def write(self, frame: bytes) -> None:
         if self._fd is None:

@@ -185,7 +185,10 @@ def choose_local_scale(max_abs_m: float) -> float | None:
 def choose_reply_scale(max_abs_m: float) -> float | None:
     """The scale the server sends local items back with: the tools' 1e7 when it reads
     back unambiguously (extent 1 m .. ~214 m), so MAVProxy and QGroundControl show
-    them right; else the spec's 1e4 (extent < 1 m); else None (float MISSION_ITEM)."""
+    them right; else the spec's 1e4 (extent < 1 m); else None (float MISSION_ITEM, also
+    for a non-finite extent: the item is refused by its value check, not here)."""
+    if not math.isfinite(max_abs_m):
+        return None
     counts = round(max_abs_m * LOCAL_SCALE_TOOLS)
     if TOOLS_MIN_INT <= counts <= _INT32_MAX:
         return LOCAL_SCALE_TOOLS

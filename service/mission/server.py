@@ -13,6 +13,11 @@ Upload (client -> server)::
 
 * One upload at a time. MISSION_COUNT or CLEAR_ALL from anyone else while it
   runs is refused with MAV_MISSION_DENIED; the uploader itself may restart it.
+  "The uploader" is its sysid/compid *and* its address (link and UDP source):
+  two ground stations with the same ids (255/190 is both QGC's and MAVProxy's
+  default) cannot interleave items into one mission; the second is DENIED, and
+  its items are ignored. Replies go to the address the request came from, so
+  the refusal does not end the first station's transfer.
 * An item out of sequence or a duplicate is ignored and the expected one is
   re-requested; for a duplicate, only if that request went out at least
   ``item_s / 5`` ago (a duplicate answering our own re-request, as MAVProxy
@@ -47,6 +52,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 from collections.abc import Callable
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field
@@ -96,10 +102,31 @@ Peer = tuple[int, int]  # (sysid, compid) of a client
 _STATUSTEXT_LEN = 50
 
 
+class _Reply:
+    """A link as seen by one sender: replies go to that sender's address only (where
+    the link can address one, ``MavlinkLink.send_to``), and it names the origin."""
+
+    __slots__ = ("link", "source")
+
+    def __init__(self, link: ReplyLink, source: object) -> None:
+        self.link, self.source = link, source
+
+    @property
+    def origin(self) -> tuple[int, object]:
+        return id(self.link), self.source
+
+    def send(self, msg: MavMessage) -> None:
+        send_to = getattr(self.link, "send_to", None)
+        if send_to is not None and self.source is not None:
+            send_to(msg, self.source)
+        else:
+            self.link.send(msg)
+
+
 @dataclass(slots=True)
 class _Upload:
     peer: Peer
-    link: ReplyLink
+    link: _Reply
     count: int
     deadline_s: float
     retries_left: int
@@ -177,7 +204,7 @@ class MissionServer:
         self._done: dict[Peer, _Done] = {}
         self._downloads: dict[Peer, tuple[Mission, float]] = {}
         self._text_ids = itertools.cycle(range(1, 65536))
-        self._handlers: dict[str, Callable[[MavMessage, ReplyLink, Peer], None]] = {
+        self._handlers: dict[str, Callable[[MavMessage, _Reply, Peer], None]] = {
             "MISSION_COUNT": self._on_count,
             "MISSION_ITEM_INT": self._on_item,
             "MISSION_ITEM": self._on_item,
@@ -212,7 +239,8 @@ class MissionServer:
             self._ids
         ):
             return
-        handler(msg, link, (msg.get_srcSystem(), msg.get_srcComponent()))
+        reply = _Reply(link, getattr(link, "source", None))
+        handler(msg, reply, (msg.get_srcSystem(), msg.get_srcComponent()))
 
     def poll(self, now: float) -> None:
         """Run timeouts: re-request a missing item, or cancel after the retries; answer an
@@ -259,7 +287,7 @@ class MissionServer:
         if not is_mission_type(msg.mission_type):
             self._ack(link, peer, RESULT_UNSUPPORTED, msg.mission_type)
             return
-        if self._busy_for(peer):
+        if self._busy_for(peer, link):
             self._text(link, "mission: another upload is in progress")
             self._ack(link, peer, RESULT_DENIED)
             return
@@ -275,16 +303,17 @@ class MissionServer:
             self._replace(link, peer, EMPTY_MISSION, count, now)
             return
         # A repeated COUNT from the uploader (our first request was lost) restarts it.
-        up = _Upload(peer, link, count, now, self._timeouts.retries, now)
+        up = _Upload(peer, _as_reply(link), count, now, self._timeouts.retries, now)
         self._upload = up
         self._request(up, now)
 
     def _on_item(self, msg: MavMessage, link: ReplyLink, peer: Peer) -> None:
         now = self._clock()
         up = self._upload
-        if up is None or up.peer != peer:
-            self._repeat_final_ack(msg, link, peer)
-            return
+        if up is None or up.peer != peer or up.link.origin != _origin(link):
+            if up is None or up.peer != peer:
+                self._repeat_final_ack(msg, link, peer)
+            return  # (an item from the same ids at another address is not the uploader's)
         if not is_mission_type(msg.mission_type):
             return
         if msg.seq != up.expected:
@@ -298,7 +327,6 @@ class MissionServer:
             self._upload = None
             self._finish(link, peer, up.count, problem.result, now, problem.reason)
             return
-        up.link = link
         up.items.append(item)
         up.int_form.append(msg.get_type() == "MISSION_ITEM_INT")
         up.legacy = msg.get_type() == "MISSION_ITEM"
@@ -385,9 +413,11 @@ class MissionServer:
         up.last_request_s = now
         up.deadline_s = now + self._timeouts.item_s
 
-    def _busy_for(self, peer: Peer) -> bool:
+    def _busy_for(self, peer: Peer, link: ReplyLink) -> bool:
+        """An upload runs (or is being checked) for another sender: other ids, or the
+        same ids from another address."""
         up = self._upload or (self._checking.upload if self._checking is not None else None)
-        return up is not None and up.peer != peer
+        return up is not None and (up.peer != peer or up.link.origin != _origin(link))
 
     # ------------------------------------------------------------------ download
 
@@ -418,7 +448,8 @@ class MissionServer:
     def _on_ack(self, msg: MavMessage, link: ReplyLink, peer: Peer) -> None:
         self._downloads.pop(peer, None)
         up = self._upload
-        if up is not None and up.peer == peer and msg.type != RESULT_ACCEPTED:
+        if (up is not None and up.peer == peer and up.link.origin == _origin(link)
+                and msg.type != RESULT_ACCEPTED):
             self._upload = None  # the uploader gave up: drop its partial mission
 
     # ------------------------------------------------------------------ clear, set current
@@ -427,7 +458,7 @@ class MissionServer:
         if not (is_mission_type(msg.mission_type) or msg.mission_type == MISSION_TYPE_ALL):
             self._ack(link, peer, RESULT_UNSUPPORTED, msg.mission_type)
             return
-        if self._busy_for(peer):
+        if self._busy_for(peer, link):
             self._text(link, "mission: another upload is in progress")
             self._ack(link, peer, RESULT_DENIED)
             return
@@ -441,7 +472,9 @@ class MissionServer:
     def _on_command(self, msg: MavMessage, link: ReplyLink, peer: Peer) -> None:
         if msg.command != CMD_DO_SET_MISSION_CURRENT:
             return
-        seq = round(msg.param1) if msg.param1 == msg.param1 else -1  # NaN -> invalid
+        param1 = float(msg.param1)
+        # NaN, inf or a fraction is no item number: refused (DENIED), as a missing item is.
+        seq = int(param1) if math.isfinite(param1) and param1 == int(param1) else -1
         ok = self._set_current(seq, link)
         result = mavlink2.MAV_RESULT_ACCEPTED if ok else mavlink2.MAV_RESULT_DENIED
         link.send(mavlink2.MAVLink_command_ack_message(
@@ -478,3 +511,11 @@ class MissionServer:
         for index, chunk in enumerate(chunks):
             link.send(mavlink2.MAVLink_statustext_message(
                 mavlink2.MAV_SEVERITY_WARNING, chunk, text_id, index))
+
+
+def _as_reply(link: ReplyLink) -> _Reply:
+    return link if isinstance(link, _Reply) else _Reply(link, None)
+
+
+def _origin(link: ReplyLink) -> tuple[int, object]:
+    return _as_reply(link).origin
