@@ -32,6 +32,11 @@ Upload (client -> server)::
   origin is known, a path that cannot be built or is over budget, store failure)
   ends the transfer with a MISSION_ACK naming
   the result plus a STATUSTEXT saying why; the active mission is untouched.
+* Floods of MISSION_CLEAR_ALL and MISSION_SET_CURRENT cost no control ticks: a
+  clear of an empty mission is acknowledged without a store write, and set-current
+  switches are stored and rebuilt at most once per ``SET_CURRENT_INTERVAL_S``
+  (0.25 s), the latest winning (finding 4 of issue 10: at 50/s each did two fsyncs
+  and a path rebuild, 44 missed ticks in 10 s).
 * The final ACK is repeated if the uploader re-sends its last item (the ACK was
   lost) within ``default_s * (retries + 1)`` of completion.
 
@@ -99,6 +104,9 @@ __all__ = ["MissionServer"]
 _log = logging.getLogger(__name__)
 
 Peer = tuple[int, int]  # (sysid, compid) of a client
+#: At most one set-current is stored and rebuilt into a path per this interval [s];
+#: later ones in a burst are answered at once and applied when it is over.
+SET_CURRENT_INTERVAL_S = 0.25
 _STATUSTEXT_LEN = 50
 
 
@@ -201,6 +209,8 @@ class MissionServer:
         self._check = check
         self._executor = executor
         self._checking: _Checking | None = None
+        self._pending_current: Mission | None = None  # a set-current not yet applied
+        self._current_applied_s = -math.inf
         self._done: dict[Peer, _Done] = {}
         self._downloads: dict[Peer, tuple[Mission, float]] = {}
         self._text_ids = itertools.cycle(range(1, 65536))
@@ -246,6 +256,7 @@ class MissionServer:
         """Run timeouts: re-request a missing item, or cancel after the retries; answer an
         upload whose check has finished."""
         self._answer_check(now)
+        self._apply_pending_current(now)
         up = self._upload
         if up is not None and now >= up.deadline_s:
             if up.retries_left > 0:
@@ -388,6 +399,7 @@ class MissionServer:
             self._finish(link, peer, count, RESULT_ERROR, now, str(exc))
             return
         self._current = mission
+        self._pending_current = None  # a set-current for the replaced mission is void
         self._finish(link, peer, count, RESULT_ACCEPTED, now, None)
         self._on_mission(mission)
 
@@ -464,6 +476,9 @@ class MissionServer:
             return
         self._upload = None
         self._checking = None
+        if (self._current is None or self._current.is_empty) and self._pending_current is None:
+            self._ack(link, peer, RESULT_ACCEPTED)  # cleared already: nothing to store again
+            return
         self._replace(link, peer, EMPTY_MISSION, 0, self._clock())
 
     def _on_set_current(self, msg: MavMessage, link: ReplyLink, peer: Peer) -> None:
@@ -481,19 +496,48 @@ class MissionServer:
             CMD_DO_SET_MISSION_CURRENT, result, 0, 0, peer[0], peer[1]))
 
     def _set_current(self, seq: int, link: ReplyLink) -> bool:
-        """Switch the start item; answer MISSION_CURRENT either way. True if switched."""
-        mission = self._current or EMPTY_MISSION
+        """Switch the start item; answer MISSION_CURRENT either way. True if switched.
+
+        A flood costs no more than one switch per SET_CURRENT_INTERVAL_S: the same
+        item again is a no-op, and a switch within the interval after the last one
+        is answered at once but stored and handed on (a path rebuild) by ``poll``
+        when the interval is over, the latest one winning.
+        """
+        mission = self._pending_current or self._current or EMPTY_MISSION
         try:
             updated = mission.with_start(seq)
-            self._store.save(updated)
-        except (MissionRejectedError, MissionStoreError) as exc:
+        except MissionRejectedError as exc:
             self._text(link, f"mission set-current refused: {exc}")
             self._send_current(link, mission)
             return False
-        self._current = updated
+        if updated != mission and self._clock() - self._current_applied_s < SET_CURRENT_INTERVAL_S:
+            self._pending_current = updated  # answered now, applied by poll
+        elif updated != mission:
+            self._pending_current = None
+            if not self._apply_current(updated, link):  # stored before it is answered
+                self._send_current(link, mission)
+                return False
         self._send_current(link, updated)
+        return True
+
+    def _apply_current(self, updated: Mission, link: ReplyLink | None) -> bool:
+        self._current_applied_s = self._clock()
+        try:
+            self._store.save(updated)
+        except MissionStoreError as exc:
+            if link is not None:
+                self._text(link, f"mission set-current refused: {exc}")
+            _log.error("event=mission_set_current_failed error=%r", str(exc))
+            return False
+        self._current = updated
         self._on_mission(updated)
         return True
+
+    def _apply_pending_current(self, now: float) -> None:
+        pending = self._pending_current
+        if pending is not None and now - self._current_applied_s >= SET_CURRENT_INTERVAL_S:
+            self._pending_current = None
+            self._apply_current(pending, None)
 
     # ------------------------------------------------------------------ replies
 

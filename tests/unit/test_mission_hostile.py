@@ -96,3 +96,56 @@ def test_two_stations_with_the_same_ids_cannot_mix_their_items(tmp_path: Path) -
     stored = store.load()
     assert stored is not None
     assert [it.x for it in stored.items] == [0.0, 1.0, 2.0]
+
+
+class CountingStore(MissionStore):
+    """The real store, counting its writes (each is two fsyncs)."""
+
+    saves = 0
+
+    def save(self, mission: Any) -> None:
+        self.saves += 1
+        super().save(mission)
+
+
+def flood_rig(tmp_path: Path) -> Rig:
+    rig = Rig(tmp_path)
+    rig.store = CountingStore(tmp_path / "counted.json")
+    rig.server = MissionServer(store=rig.store, origin=lambda: None,
+                               on_mission=rig.missions.append, clock=lambda: rig.now)
+    rig.upload_local([(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)])
+    rig.link.take()
+    return rig
+
+
+def test_a_set_current_flood_stores_and_rebuilds_at_most_four_times_a_second(
+        tmp_path: Path) -> None:
+    # Finding 4: at 50/s each SET_CURRENT did two fsyncs and a path rebuild.
+    rig = flood_rig(tmp_path)
+    store = rig.store
+    assert isinstance(store, CountingStore)
+    saves0, missions0 = store.saves, len(rig.missions)
+    for k in range(100):  # 50/s for 2 s, alternating items 1 and 2
+        rig.feed(rig.gcs(mav.MAVLink_mission_set_current_message(*US, 1 + k % 2)))
+        rig.tick(0.02)
+    rig.tick(0.3)
+    currents = [m.seq for m in rig.link.sent if m.get_type() == "MISSION_CURRENT"]
+    assert currents == [1 + k % 2 for k in range(100)]  # every one answered at once
+    assert store.saves - saves0 <= 2.0 / 0.25 + 2
+    assert len(rig.missions) - missions0 <= 2.0 / 0.25 + 2
+    assert rig.server.current is not None
+    assert rig.server.current.start_seq == 2  # the last one wins
+    assert store.load() == rig.server.current
+
+
+def test_a_clear_flood_writes_the_store_once(tmp_path: Path) -> None:
+    rig = flood_rig(tmp_path)
+    store = rig.store
+    assert isinstance(store, CountingStore)
+    saves0 = store.saves
+    for _ in range(100):
+        rig.feed(rig.gcs(mav.MAVLink_mission_clear_all_message(*US, 0)))
+    assert acks(rig.link) == [mav.MAV_MISSION_ACCEPTED] * 100
+    assert store.saves - saves0 == 1
+    assert rig.server.current is not None
+    assert rig.server.current.is_empty
