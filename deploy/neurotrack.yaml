@@ -23,8 +23,9 @@ link:
   # The only autopilot we trust: poses and heartbeats from anyone else are ignored.
   autopilot_system: 1
   autopilot_component: 1
-  # LOCAL_POSITION_NED / ATTITUDE rate requested from the autopilot [Hz], at most 50
-  # (ArduPilot denies faster than its loop).
+  # LOCAL_POSITION_NED / ATTITUDE rate requested from the autopilot [Hz], at most 50.
+  # ArduPilot denies intervals under 1250 // SCHED_LOOP_RATE ms: above 40 Hz with
+  # Rover's default SCHED_LOOP_RATE of 50 (docs/PROTOCOL_NOTES.md).
   stream_rate_hz: 50.0
   # NAMED_VALUE_FLOAT telemetry rate on both links [Hz].
   telemetry_rate_hz: 2.0

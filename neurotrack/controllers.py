@@ -47,7 +47,7 @@ from __future__ import annotations
 
 from dataclasses import fields
 
-from neurotrack.trackers_base import Tracker, ramp_factor
+from neurotrack.trackers_base import GainError, Tracker, ramp_factor
 from neurotrack.trackers_baselines import (
     BacksteppingParams,
     BacksteppingTracker,
@@ -78,6 +78,7 @@ __all__ = [
     "TRACKER_KINDS",
     "BacksteppingParams",
     "BacksteppingTracker",
+    "GainError",
     "NeuralBoundedParams",
     "NeuralBoundedState",
     "NeuralBoundedTracker",
@@ -123,7 +124,8 @@ def make_tracker(kind: str, **gains: float) -> Tracker:
 
     Raises:
         ValueError: unknown kind (lists the valid ones), unknown gain (lists the valid
-            gains of that kind), or a gain out of range (names it).
+            gains of that kind), or a combination of gains refused.
+        GainError: one gain out of range (a ValueError; ``gain`` and ``problem``).
     """
     valid = tracker_gains(kind)
     unknown = sorted(set(gains) - set(valid))
@@ -135,7 +137,9 @@ def make_tracker(kind: str, **gains: float) -> Tracker:
     params_cls, tracker_cls = _KINDS[kind]
     try:
         params = params_cls(**gains)
-    except ValueError as exc:
+    except GainError as exc:  # one gain: keep it as data for the config's report
+        raise GainError(exc.gain, exc.problem, f"tracker {kind!r}: ") from exc
+    except ValueError as exc:  # a combination of gains (e.g. b != d)
         raise ValueError(f"tracker {kind!r}: {exc}") from exc
     tracker: Tracker = tracker_cls(params)
     return tracker

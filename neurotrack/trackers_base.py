@@ -36,16 +36,32 @@ class Tracker(Protocol):
         ...
 
 
+class GainError(ValueError):
+    """One gain out of its range, as data, so a config loader can key the report by gain.
+
+    Attributes:
+        gain: the gain's name (``k2``).
+        problem: what is wrong with it (``must be > 0, got -1``).
+        context: what the message is prefixed with (``tracker 'neural': ``), or "".
+    """
+
+    def __init__(self, gain: str, problem: str, context: str = "") -> None:
+        super().__init__(f"{context}gain {gain} {problem}")
+        self.gain = gain
+        self.problem = problem
+        self.context = context
+
+
 def check_gain(name: str, value: object, *, positive: bool) -> None:
-    """Raise ValueError unless ``value`` is a finite real number, > 0 or >= 0."""
+    """Raise GainError (a ValueError) unless ``value`` is a finite real number, > 0 or >= 0."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"gain {name} must be a number, got {value!r}")
+        raise GainError(name, f"must be a number, got {value!r}")
     if not math.isfinite(value):
-        raise ValueError(f"gain {name} must be finite, got {value!r}")
+        raise GainError(name, f"must be finite, got {value!r}")
     if positive and value <= 0.0:
-        raise ValueError(f"gain {name} must be > 0, got {value!r}")
+        raise GainError(name, f"must be > 0, got {value!r}")
     if value < 0.0:
-        raise ValueError(f"gain {name} must be >= 0, got {value!r}")
+        raise GainError(name, f"must be >= 0, got {value!r}")
 
 
 def gains_as_floats(params: object) -> None:

@@ -291,7 +291,7 @@ def _build_controller(raw: dict[Any, Any], problems: list[ConfigProblem]) -> Con
 
 def _check_tracker(controller: ControllerConfig, problems: list[ConfigProblem]) -> None:
     """Check the tracker kind and gains against the tracker factory; keys per gain."""
-    from neurotrack.controllers import TRACKER_KINDS, make_tracker, tracker_gains
+    from neurotrack.controllers import TRACKER_KINDS, GainError, make_tracker, tracker_gains
 
     if controller.type not in TRACKER_KINDS:
         problems.append(ConfigProblem("controller.type", f"unknown tracker {controller.type!r}"
@@ -307,11 +307,11 @@ def _check_tracker(controller: ControllerConfig, problems: list[ConfigProblem]) 
         known.append((name, value))
         try:
             make_tracker(controller.type, **{name: value})
-        except ValueError as exc:
-            if f"gain {name} " in str(exc):
-                problems.append(ConfigProblem(f"controller.{name}",
-                                              str(exc).split(f"gain {name} ", 1)[1]))
-                known.pop()
+        except GainError as exc:  # this gain alone is out of range
+            problems.append(ConfigProblem(f"controller.{exc.gain}", exc.problem))
+            known.pop()
+        except ValueError:
+            pass  # alone it conflicts with the other defaults (b != d): judged below
     try:
         make_tracker(controller.type, **dict(known))
     except ValueError as exc:  # combinations (e.g. b != d)

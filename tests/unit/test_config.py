@@ -192,3 +192,17 @@ def test_a_backend_that_cannot_be_imported_is_transport_unavailable(
     with pytest.raises(TransportUnavailable) as info:
         load_backend("memory")
     assert isinstance(info.value.__cause__, ImportError)
+
+
+def test_a_gain_error_carries_the_gain_and_the_problem_as_data() -> None:
+    # The config keys its report by these fields; it parses no exception text.
+    from neurotrack.controllers import GainError, make_tracker
+
+    with pytest.raises(GainError) as info:
+        make_tracker("neural", k2=-1.0)
+    assert (info.value.gain, info.value.problem) == ("k2", "must be > 0, got -1.0")
+    assert str(info.value) == "tracker 'neural': gain k2 must be > 0, got -1.0"
+    with pytest.raises(ConfigError) as config_error:
+        load_config(None, {"controller.k2": -1.0})
+    assert [(p.key, p.message) for p in config_error.value.problems] == [
+        ("controller.k2", "must be > 0, got -1.0")]
