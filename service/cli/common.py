@@ -15,6 +15,8 @@ import argparse
 import math
 from pathlib import Path
 
+from neurotrack.link.urls import LinkUrlError, parse_link_url
+
 DEFAULT_TO = "udpout:127.0.0.1:14560"
 DEFAULT_TARGET = "1/191"
 CLIENT_IDS = (255, 190)  # a ground station: MAV_COMP_ID_MISSIONPLANNER, as MAVProxy is
@@ -35,6 +37,19 @@ def parse_target(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(
             f"{text!r}: the system id is 1..255 and the component id 0..255")
     return sysid, compid
+
+
+def mavlink_url(text: str) -> str:
+    """A MAVLink link URL, checked with the one grammar (docs/LINKS.md); returned as given.
+
+    Raises:
+        argparse.ArgumentTypeError: naming the mistake and the right spelling.
+    """
+    try:
+        parse_link_url(text, kinds=("mavlink",))
+    except LinkUrlError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: {exc.problem}") from None
+    return text
 
 
 def positive_seconds(text: str) -> float:
@@ -58,7 +73,7 @@ def add_link_arguments(parser: argparse.ArgumentParser, *, timeout_s: float,
         timeout_help: what the timeout bounds, in the command's terms.
     """
     group = parser.add_argument_group("reaching the daemon")
-    group.add_argument("--to", default=DEFAULT_TO, metavar="URL",
+    group.add_argument("--to", default=DEFAULT_TO, type=mavlink_url, metavar="URL",
                        help=f"the daemon's ground-station endpoint, a link URL as pymavlink "
                             f"and MAVProxy spell it (docs/LINKS.md; default {DEFAULT_TO})")
     group.add_argument("--target", default=parse_target(DEFAULT_TARGET), type=parse_target,

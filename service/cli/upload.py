@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from neurotrack.link.signing import SigningKeyError, read_signing_key
-from neurotrack.link.urls import LinkUrlError, parse_link_url
+from neurotrack.link.urls import parse_link_url
 
 from ..mission.client import (
     ClearTransfer,
@@ -224,10 +224,7 @@ class _Connection:
         os.environ.setdefault("MAVLINK20", "1")
         from pymavlink import mavutil
 
-        try:
-            url = parse_link_url(args.to, kinds=("mavlink",))
-        except LinkUrlError as exc:
-            raise UsageError(f"--to {args.to!r}: {exc.problem}") from None
+        url = parse_link_url(args.to, kinds=("mavlink",))  # checked already by the parser
         try:
             self.conn: Any = mavutil.mavlink_connection(
                 url.pymavlink, source_system=CLIENT_IDS[0], source_component=CLIENT_IDS[1])

@@ -332,7 +332,19 @@ def test_a_to_url_without_a_scheme_exits_2_with_the_right_spelling(
     status = main("upload", [str(EXAMPLE), "--to", "127.0.0.1:14560"])
     assert status == 2
     err = capsys.readouterr().err
-    assert "--to '127.0.0.1:14560': has no scheme; did you mean udpout:127.0.0.1:14560" in err
+    assert ("argument --to: '127.0.0.1:14560': has no scheme; did you mean "
+            "udpout:127.0.0.1:14560") in err
+
+
+@pytest.mark.parametrize("command", [["status"], ["mission", "download"], ["mission", "clear"]])
+def test_every_client_command_refuses_a_url_without_a_scheme_the_same_way(
+        command: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    from neurotrack.cli import main
+
+    assert main([*command, "--to", "127.0.0.1:14560"]) == 2
+    err = capsys.readouterr().err
+    assert ("argument --to: '127.0.0.1:14560': has no scheme; did you mean "
+            "udpout:127.0.0.1:14560") in err
 
 
 def test_a_signing_key_that_is_not_a_key_exits_2_naming_the_file(
