@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -36,7 +37,14 @@ from ..mission.client import (
     UploadTransfer,
     run_transfer,
 )
-from ..mission.files import FORMATS, WaypointFileError, read_waypoint_file, write_waypoint_file
+from ..mission.files import (
+    FORMATS,
+    READ_FORMATS,
+    WaypointFile,
+    WaypointFileError,
+    read_mission_file,
+    write_waypoint_file,
+)
 from ..mission.model import MissionItem
 from ..mission.protocol import TransferTimeouts, wire_key
 from .common import CLIENT_IDS, add_link_arguments
@@ -81,8 +89,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
 def _upload_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="neurotrack upload",
                                      description="Upload a waypoint file and verify it.")
-    parser.add_argument("file", type=Path, help="a .waypoints (QGC WPL 110), .yaml or .csv file")
-    parser.add_argument("--format", choices=FORMATS, help="file format (default: by extension)")
+    parser.add_argument("file", type=Path, help="a .waypoints (QGC WPL 110), .plan "
+                        "(QGroundControl), .yaml or .csv file")
+    parser.add_argument("--format", choices=READ_FORMATS,
+                        help="file format (default: by extension)")
     _common(parser)
     return parser
 
@@ -107,13 +117,14 @@ def _mission_parser() -> argparse.ArgumentParser:
 
 
 def _upload(args: argparse.Namespace) -> int:
-    items = read_waypoint_file(args.file, args.format)  # everything checked before any I/O
+    mission = read_mission_file(args.file, args.format)  # everything checked before any I/O
+    items = mission.items
     with _Connection(args) as conn:
         start = time.monotonic()
         upload = UploadTransfer(items, **conn.transfer_args())
         outcome = conn.run(upload)
         if not outcome.ok:
-            print(f"upload failed: {outcome.reason}", file=sys.stderr)
+            print(f"upload failed: {_in_file_terms(outcome.reason, mission)}", file=sys.stderr)
             return EXIT_PROTOCOL
         back = conn.run(DownloadTransfer(**conn.transfer_args()))
         elapsed = time.monotonic() - start
@@ -130,6 +141,11 @@ def _upload(args: argparse.Namespace) -> int:
           f"({_count(len(items), 'item')}) to {args.to} in {elapsed:.2f} s, verified by "
           f"download ({_count(outcome.resends + back.resends, 'resend')})")
     return EXIT_OK
+
+
+def _in_file_terms(reason: str, mission: WaypointFile) -> str:
+    """The daemon's "item 3 ..." with where the file has item 3: "item 3 (line 5) ..."."""
+    return re.sub(r"\bitem (\d+)\b", lambda m: mission.describe(int(m[1])), reason)
 
 
 def _count(n: int, noun: str) -> str:

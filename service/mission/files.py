@@ -1,4 +1,4 @@
-"""Waypoint files: QGC WPL 110, YAML and CSV readers and writers, with validation.
+"""Waypoint files: QGC WPL 110, YAML, CSV and QGroundControl .plan, with validation.
 
 Every reader returns the mission as :class:`MissionItem` values, exactly as they
 will go on the wire, or raises :class:`WaypointFileError` naming the file, the
@@ -19,6 +19,14 @@ Frames, precisely:
   Global ones give ``lat``/``lon`` [deg] and optional ``alt`` [m] relative to
   home; their home item (seq 0, MAV_FRAME_GLOBAL) is ``home:`` (YAML) or else
   the first waypoint.
+* ``.plan`` (QGroundControl, JSON) is read only (:mod:`.plan_file`): its planned
+  home position becomes item 0, its simple items follow as they are.
+
+Problems are reported in the terms of the file: a YAML ``x: 50000`` is "x (east)
+50000 m", not the NED axis it becomes. Before anything is sent, every global
+waypoint is checked against the file's home (the daemon drives at most
+``MAX_RANGE_M`` from the vehicle's origin, which is where home is on a real
+vehicle), so a typo in a latitude is caught on the desk, not by the daemon.
 """
 
 from __future__ import annotations
@@ -27,37 +35,46 @@ import csv
 import dataclasses
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from neurotrack.frames import xy_enu_to_ned, xy_ned_to_enu
+from neurotrack.link.geodesy import latlon_to_enu
 
 from .model import MissionItem, check_item
+from .plan_file import PlanFileError, parse_plan
 from .protocol import (
     CMD_NAV_WAYPOINT,
     FRAME_GLOBAL,
     FRAME_GLOBAL_RELATIVE_ALT,
     FRAME_LOCAL_NED,
     MAX_ITEMS,
+    MAX_RANGE_M,
 )
 
 __all__ = [
     "FORMATS",
+    "READ_FORMATS",
+    "WaypointFile",
     "WaypointFileError",
     "detect_format",
     "format_items",
+    "parse_file",
     "parse_text",
+    "read_mission_file",
     "read_waypoint_file",
     "write_waypoint_file",
 ]
 
-FORMATS = ("wpl", "yaml", "csv")
+FORMATS = ("wpl", "yaml", "csv")  # read and written
+READ_FORMATS = (*FORMATS, "plan")  # QGroundControl's .plan is read only
 WPL_HEADER = "QGC WPL 110"
 _EXTENSIONS = {".waypoints": "wpl", ".wpl": "wpl", ".txt": "wpl", ".yaml": "yaml",
-               ".yml": "yaml", ".csv": "csv"}
+               ".yml": "yaml", ".csv": "csv", ".plan": "plan"}
+Where = int | str | None  # a line number, or a place such as "mission.items[2]"
 _WPL_FIELDS = ("seq", "current", "frame", "command", "param1", "param2", "param3", "param4",
                "x", "y", "z", "autocontinue")
 _WPL_INTS = frozenset({"seq", "current", "frame", "command", "autocontinue"})
@@ -66,14 +83,44 @@ _OPTIONAL = {"hold_s": "param1", "accept_radius_m": "param2"}
 
 
 class WaypointFileError(ValueError):
-    """A waypoint file that cannot be used; ``line`` is 1-based (None: the whole file)."""
+    """A waypoint file that cannot be used.
 
-    def __init__(self, source: str, line: int | None, message: str) -> None:
-        where = f"{source}:{line}" if line is not None else source
+    ``line`` is a 1-based line number, a place in a JSON file (``mission.items[2]``),
+    or None for the whole file.
+    """
+
+    def __init__(self, source: str, line: Where, message: str) -> None:
+        where = source if line is None else (
+            f"{source}:{line}" if isinstance(line, int) else f"{source}: {line}")
         super().__init__(f"{where}: {message}")
         self.source = source
         self.line = line
         self.message = message
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class WaypointFile:
+    """A read and validated waypoint file.
+
+    Attributes:
+        items: the mission items, seq 0..n-1, as they go on the wire.
+        where: where each item came from (a line, a JSON place; 0/None: added, e.g.
+            the home item of a global CSV).
+        source: the file's name, for messages.
+    """
+
+    items: tuple[MissionItem, ...]
+    where: tuple[Where, ...]
+    source: str
+
+    def describe(self, seq: int) -> str:
+        """``item 3 (line 5)``: an item by its seq and where the file has it."""
+        place = self.where[seq] if 0 <= seq < len(self.where) else None
+        if isinstance(place, int) and place > 0:
+            return f"item {seq} (line {place})"
+        if isinstance(place, str):
+            return f"item {seq} ({place})"
+        return f"item {seq}"
 
 
 def detect_format(path: Path, text: str | None = None) -> str:
@@ -98,33 +145,79 @@ def read_waypoint_file(path: Path, fmt: str | None = None) -> tuple[MissionItem,
     Raises:
         WaypointFileError: unreadable, malformed or invalid, naming the line.
     """
+    return read_mission_file(path, fmt).items
+
+
+def read_mission_file(path: Path, fmt: str | None = None) -> WaypointFile:
+    """:func:`read_waypoint_file`, keeping where each item came from."""
     try:
         text = path.read_text(encoding="utf-8-sig")  # files saved on Windows may carry a BOM
     except (OSError, UnicodeDecodeError) as exc:
         raise WaypointFileError(str(path), None, f"cannot read: {exc}") from exc
-    return parse_text(text, fmt or detect_format(path, text), str(path))
+    return parse_file(text, fmt or detect_format(path, text), str(path))
 
 
 def parse_text(text: str, fmt: str, source: str = "<text>") -> tuple[MissionItem, ...]:
-    """Parse and validate file contents in one of :data:`FORMATS`."""
-    parsers = {"wpl": _parse_wpl, "yaml": _parse_yaml, "csv": _parse_csv}
+    """Parse and validate file contents in one of :data:`READ_FORMATS`."""
+    return parse_file(text, fmt, source).items
+
+
+def parse_file(text: str, fmt: str, source: str = "<text>") -> WaypointFile:
+    """:func:`parse_text`, keeping where each item came from."""
+    parsers: dict[str, Callable[[str, str], tuple[list[MissionItem], Sequence[Where]]]] = {
+        "wpl": _parse_wpl, "yaml": _parse_yaml, "csv": _parse_csv, "plan": _parse_plan}
     if fmt not in parsers:
-        raise WaypointFileError(source, None, f"unknown format {fmt!r} (one of {FORMATS})")
+        raise WaypointFileError(source, None, f"unknown format {fmt!r} (one of {READ_FORMATS})")
     items, lines = parsers[fmt](text, source)
     _validate(items, lines, source)
-    return tuple(items)
+    return WaypointFile(tuple(items), tuple(lines), source)
 
 
-def _validate(items: Sequence[MissionItem], lines: Sequence[int], source: str) -> None:
+def _validate(items: Sequence[MissionItem], lines: Sequence[Where], source: str) -> None:
     for item, line in zip(items, lines, strict=True):
         problem = check_item(item)
         if problem is not None:  # the line says where; "item N" would count the added home
             reason = problem.reason.removeprefix(f"item {item.seq}: ")
-            raise WaypointFileError(source, line, reason)
+            raise WaypointFileError(source, line or None, reason)
     if not any(not it.is_home for it in items):
         raise WaypointFileError(source, None, "empty mission: no waypoint to drive")
     if len(items) > MAX_ITEMS:
         raise WaypointFileError(source, None, f"{len(items)} items; at most {MAX_ITEMS}")
+    _check_distance_from_home(items, lines, source)
+
+
+def _check_distance_from_home(items: Sequence[MissionItem], lines: Sequence[Where],
+                              source: str) -> None:
+    """Every driven global waypoint within MAX_RANGE_M of the home item, if there is one."""
+    home = items[0] if items and items[0].is_home else None
+    if home is None:
+        return
+    for item, line in zip(items[1:], lines[1:], strict=True):
+        if not item.is_global:
+            continue
+        east, north = latlon_to_enu(item.x, item.y, home.x, home.y)
+        distance_m = math.hypot(east, north)
+        if distance_m > MAX_RANGE_M:
+            raise WaypointFileError(source, line or None, (
+                f"waypoint lat {item.x:.7f}, lon {item.y:.7f} is {_km(distance_m)} from home "
+                f"(lat {home.x:.7f}, lon {home.y:.7f}); the daemon drives at most "
+                f"{_km(MAX_RANGE_M)} from the vehicle's origin, which is at home: a typo in "
+                "a coordinate?"))
+
+
+def _km(metres: float) -> str:
+    return f"{metres / 1000.0:.1f} km" if metres >= 1000.0 else f"{metres:.0f} m"
+
+
+# --- QGroundControl .plan ---------------------------------------------------------------
+
+
+def _parse_plan(text: str, source: str) -> tuple[list[MissionItem], list[Where]]:
+    try:
+        items, where = parse_plan(text)
+    except PlanFileError as exc:
+        raise WaypointFileError(source, exc.where, exc.message) from None
+    return items, list(where)
 
 
 # --- QGC WPL 110 ------------------------------------------------------------------------
@@ -315,6 +408,11 @@ def _row_values(row: dict[str, Any], frame: str, line: int | None,
         if key not in row:
             raise WaypointFileError(source, line, f"missing {key!r}")
     a, b = (_number(row[k], k, line, source) for k in names)
+    if frame == "local":
+        for key, value in ((f"{names[0]} (east)", a), (f"{names[1]} (north)", b)):
+            if abs(value) > MAX_RANGE_M:
+                raise WaypointFileError(source, line, (
+                    f"{key} {value:g} m is farther than {MAX_RANGE_M:g} m from the origin"))
     alt = _number(row.get("alt", 0.0), "alt", line, source)
     params = {_OPTIONAL[k]: _number(row[k], k, line, source) for k in _OPTIONAL if k in row}
     return a, b, alt, params

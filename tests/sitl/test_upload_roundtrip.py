@@ -202,6 +202,11 @@ BAD_FILES = {
     "latitude.yaml": ("frame: global\nwaypoints:\n  - {lat: 1, lon: 2}\n  - {lat: 95, lon: 2}\n",
                       4),
     "empty.yaml": ("frame: local\nwaypoints: []\n", None),
+    "far_from_home.yaml": ("frame: global\nhome: {lat: -35.36, lon: 149.16}\nwaypoints:\n"
+                           "  - [-35.3601, 149.16]\n  - [-35.36, 149.71]\n", 5),
+    "survey.plan": ('{"fileType": "Plan", "mission": {"version": 2, "plannedHomePosition": '
+                    '[-35.36, 149.16, 584], "items": [{"type": "ComplexItem", '
+                    '"complexItemType": "survey"}]}}', None),
 }
 
 
@@ -219,7 +224,7 @@ def test_malformed_file_is_refused_with_its_line_before_anything_is_sent(
             [sys.executable, "-m", "neurotrack", "upload", str(path), "--to",
              f"udpout:127.0.0.1:{port}"], capture_output=True, text=True, timeout=60, check=False)
         assert proc.returncode == 2, proc.stderr
-        where = f"{path}:{line}:" if line is not None else f"{path}: empty mission"
+        where = f"{path}:{line}:" if line is not None else f"{path}: "
         assert where in proc.stderr
         readable, _, _ = select.select([listener], [], [], 0.5)
         assert readable == [], "something was sent"

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import math
 from pathlib import Path
 
 import pytest
@@ -152,12 +155,19 @@ def test_local_missions_survive_write_then_read_exactly(
     assert parse_text(text, fmt) == items
 
 
+# within 0.05 deg of the first point: at most ~7.8 km away, inside the 10 km range
+near_deg = st.floats(min_value=-0.05, max_value=0.05, allow_nan=False)
+
+
 @settings(max_examples=60, deadline=None)
-@given(points=st.lists(st.tuples(finite_lat, finite_lon), min_size=1, max_size=8),
+@given(first=st.tuples(finite_lat, finite_lon),
+       offsets=st.lists(st.tuples(near_deg, near_deg), max_size=7),
        fmt=st.sampled_from(["wpl", "yaml"]))
 def test_global_missions_with_home_survive_write_then_read_exactly(
-    points: list[tuple[float, float]], fmt: str
+    first: tuple[float, float], offsets: list[tuple[float, float]], fmt: str
 ) -> None:
+    points = [first, *((first[0] + a, max(min(first[1] + b, 180.0), -180.0))
+                       for a, b in offsets)]
     rows = "".join(f"  - [{lat!r}, {lon!r}]\n" for lat, lon in points)
     items = parse_text("frame: global\nwaypoints:\n" + rows, "yaml")
     text, _ = format_items(items, fmt)
@@ -171,3 +181,103 @@ def test_windows_files_with_bom_and_crlf_read_cleanly(tmp_path: Path) -> None:
     path.write_bytes(b"\xef\xbb\xbf" + text.encode())
     items = read_waypoint_file(path)
     assert [it.seq for it in items] == [0, 1]
+
+
+# --- problems in the user's own terms, and the distance from home ------------------------
+
+
+def test_a_yaml_x_out_of_range_is_reported_as_the_field_the_user_wrote() -> None:
+    text = "frame: local\nwaypoints:\n  - {x: 1.0, y: 2.0}\n  - {x: 50000, y: 0}\n"
+    with pytest.raises(WaypointFileError) as err:
+        parse_text(text, "yaml", "far.yaml")
+    assert str(err.value) == (
+        "far.yaml:4: x (east) 50000 m is farther than 10000 m from the origin")
+
+
+def test_a_csv_y_out_of_range_is_reported_as_north() -> None:
+    with pytest.raises(WaypointFileError, match=r"^far.csv:3: y \(north\) -20000 m is farther"):
+        parse_text("x,y\n0,0\n0,-20000\n", "csv", "far.csv")
+
+
+@pytest.mark.parametrize(("fmt", "text", "line"), [
+    ("yaml", "frame: global\nhome: {lat: -35.36, lon: 149.16}\nwaypoints:\n"
+             "  - [-35.3601, 149.16]\n  - [-35.36, 149.71]\n", 5),
+    ("wpl", "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35.36\t149.16\t584\t1\n"
+            "1\t0\t3\t16\t0\t0\t0\t0\t-35.3601\t149.16\t0\t1\n"
+            "2\t0\t3\t16\t0\t0\t0\t0\t-35.36\t149.71\t0\t1\n", 4),
+])
+def test_a_global_waypoint_50_km_from_home_is_refused_before_anything_is_sent(
+        fmt: str, text: str, line: int) -> None:
+    with pytest.raises(WaypointFileError) as err:
+        parse_text(text, fmt, "far")
+    message = str(err.value)
+    assert message.startswith(f"far:{line}: waypoint lat -35.3600000, lon 149.7100000 is 49.9 km "
+                              "from home (lat -35.3600000, lon 149.1600000)")
+    assert "at most 10.0 km from the vehicle's origin" in message
+
+
+def test_without_a_home_the_first_global_waypoint_is_home_for_the_check() -> None:
+    with pytest.raises(WaypointFileError, match=r"^far.csv:3: waypoint .* from home"):
+        parse_text("lat,lon\n-35.36,149.16\n-35.36,149.71\n", "csv", "far.csv")
+
+
+# --- QGroundControl .plan -----------------------------------------------------------------
+
+
+def _plan(items: list[dict[str, object]], **mission: object) -> str:
+    body: dict[str, object] = {"version": 2, "firmwareType": 3, "vehicleType": 10,
+                               "plannedHomePosition": [-35.36, 149.16, 584.0], "items": items}
+    body.update(mission)
+    return json.dumps({"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+                       "mission": body, "geoFence": {}, "rallyPoints": {}})
+
+
+def _simple(lat: float, lon: float, **extra: object) -> dict[str, object]:
+    item: dict[str, object] = {"type": "SimpleItem", "command": 16, "frame": 3,
+                               "params": [0, 0, 0, None, lat, lon, 10], "autoContinue": True,
+                               "doJumpId": 1}
+    item.update(extra)
+    return item
+
+
+def test_a_plan_reads_as_qgroundcontrol_uploads_it_home_first() -> None:
+    plan = read_waypoint_file(EXAMPLES / "square_global.plan")
+    wpl = read_waypoint_file(EXAMPLES / "square_global.waypoints")
+    assert plan[0] == wpl[0]  # plannedHomePosition: the home item, seq 0, MAV_FRAME_GLOBAL
+    assert plan[0].is_home
+    for a, b in zip(plan[1:], wpl[1:], strict=True):
+        assert math.isnan(a.param4)  # QGroundControl's null yaw: unset
+        assert dataclasses.replace(a, param4=0.0) == b
+
+
+def test_a_complex_item_in_a_plan_is_refused_by_name() -> None:
+    survey = {"type": "ComplexItem", "complexItemType": "survey", "version": 5}
+    text = _plan([_simple(-35.3601, 149.16), survey])
+    with pytest.raises(WaypointFileError) as err:
+        parse_text(text, "plan", "field.plan")
+    assert str(err.value).startswith(
+        "field.plan: mission.items[1]: a survey (QGroundControl complex item) is not supported")
+
+
+def test_a_plan_item_the_daemon_would_refuse_is_named_by_its_place_in_the_plan() -> None:
+    text = _plan([_simple(-35.3601, 149.16), _simple(-35.3602, 149.16, command=22)])
+    with pytest.raises(WaypointFileError, match=r"^p.plan: mission.items\[1\]: command 22 is not"):
+        parse_text(text, "plan", "p.plan")
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ('{"fileType": "Plan", "mission": {', "p.plan:1: bad JSON"),
+    (json.dumps({"fileType": "KML"}), 'p.plan: not a QGroundControl plan'),
+    (_plan([], version=1), "p.plan: mission.version: mission version 1; only version 2"),
+    (_plan([_simple(1, 2)], plannedHomePosition=None),
+     "p.plan: mission.plannedHomePosition: want [latitude, longitude, altitude]"),
+    (_plan([]), "p.plan: empty mission: no waypoint to drive"),
+])
+def test_a_plan_that_is_not_one_is_refused_with_a_reason(text: str, message: str) -> None:
+    with pytest.raises(WaypointFileError) as err:
+        parse_text(text, "plan", "p.plan")
+    assert str(err.value).startswith(message)
+
+
+def test_plan_files_are_found_by_their_extension() -> None:
+    assert detect_format(Path("mission.plan")) == "plan"
