@@ -42,12 +42,21 @@ lawnmower's next row, a hairpin's way back) stays on its own, whatever the pose
 rate, drops or stalls. The path is :attr:`~ReferenceGovernor.done` only when
 every waypoint has been reached in order, the robot's last pose is within
 ``arrival_tolerance_m`` of the last point, and the reference has arrived there.
+
+Per-waypoint radii and holds. A path built with waypoint options carries an
+acceptance radius per waypoint (``path.waypoint_accept_m``, the tolerance above
+for that waypoint, the last one's for arrival) and a hold time per stop
+(``path.waypoint_hold_s``). At a stop the reference comes to rest at the
+waypoint (the path's speed is 0 there) and stays there: its time does not pass
+the stop until the robot has reached the waypoint and then ``hold_s`` more
+seconds of steps have gone by. So the hold is the robot's wait at the waypoint,
+however late it arrives; a hold at the last waypoint delays :attr:`done`.
+:attr:`holding_s` says how much of the current hold is left.
 """
 
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
 
 from neurotrack.geometry import DesiredState, Pose
 from neurotrack.waypoints import WaypointPath
@@ -106,6 +115,12 @@ class ReferenceGovernor:
         self._next_xy = self._point_xy(1)  # where the next one to reach is
         self._timing_at: tuple[float, tuple[float, float, float]] | None = None
         self.time_s = 0.0
+        # Stops with a hold, in order: (point index, path time of the stop, hold [s]).
+        # (At most the path's duration: the last point's time, recomputed, may round above it.)
+        self._holds = [(i, min(path.time_at_s(path.waypoint_s[i]), path.duration_s), h)
+                       for i, h in enumerate(path.waypoint_hold_s) if h > 0.0]
+        self._hold = 0  # the next hold not yet served
+        self._held_s = 0.0  # how much of it has been served
 
     # ------------------------------------------------------------- state --
 
@@ -140,6 +155,25 @@ class ReferenceGovernor:
         return self._reached
 
     @property
+    def holding_s(self) -> float | None:
+        """Time left of the hold at the stop the reference is resting at [s]; None if it
+        is not resting at a stop (still driving to it, or past every hold)."""
+        if self._hold >= len(self._holds):
+            return None
+        _, t_stop, hold_s = self._holds[self._hold]
+        if self._tau_s < t_stop:
+            return None
+        return max(hold_s - self._held_s, 0.0)
+
+    @property
+    def waiting_for_robot(self) -> bool:
+        """The reference rests at a stop the robot has not reached yet."""
+        if self._hold >= len(self._holds):
+            return False
+        index, t_stop, _ = self._holds[self._hold]
+        return self._tau_s >= t_stop and self._reached <= index
+
+    @property
     def lead_m(self) -> float:
         """Along-track lead of the reference over the robot [m]."""
         return self.s_m - self.robot_s_m
@@ -157,9 +191,11 @@ class ReferenceGovernor:
         arrival tolerance of the last point, and the reference at the end."""
         if self._tau_s < self.path.duration_s or self._reached < len(self.path.waypoint_s):
             return False
+        if self._hold < len(self._holds):
+            return False  # a hold at the last waypoint is still being served
         end = self.path.end_pose
         x, y = self._robot_xy
-        return math.hypot(x - end.x, y - end.y) <= self.path.limits.arrival_tolerance_m
+        return math.hypot(x - end.x, y - end.y) <= self.path.waypoint_accept_m[-1]
 
     # ----------------------------------------------------------- control --
 
@@ -177,7 +213,8 @@ class ReferenceGovernor:
         v_prev = self._rate * self._timing()[1]  # the speed last handed out
         # Over this step the reference moves at the rate in force; then the rate for
         # the new point is chosen so the handed-out speed steps by <= max_accel * dt.
-        self._tau_s = min(self._tau_s + self._rate * dt, self.path.duration_s)
+        self._tau_s = self._hold_at_stop(min(self._tau_s + self._rate * dt,
+                                             self.path.duration_s), dt)
         s_ref, v_path, _ = self._timing()
         self._rate = self._next_rate(dt, s_ref - self.robot_s_m, v_path, v_prev)
         self.time_s += dt
@@ -211,26 +248,45 @@ class ReferenceGovernor:
         if not robot.is_finite():
             raise ValueError(f"robot pose must be finite, got {robot}")
         self._robot_s, self._reached, self._next_xy = None, 1, self._point_xy(1)  # at the start
+        self._hold, self._held_s = 0, 0.0
         self._project(robot)
         self._tau_s = self.path.time_at_s(self.robot_s_m)
         self._rate = 1.0
         return self.desired()
 
+    def _hold_at_stop(self, tau_s: float, dt: float) -> float:
+        """``tau_s``, held at the next stop until the robot has reached it and its hold
+        is served (``dt`` of it served in this step, once the robot is there)."""
+        if self._hold >= len(self._holds):
+            return tau_s
+        index, t_stop, hold_s = self._holds[self._hold]
+        if tau_s < t_stop:
+            return tau_s
+        if self._reached > index:
+            if self._held_s >= hold_s:  # served: go on from the stop
+                self._hold, self._held_s = self._hold + 1, 0.0
+                return self._hold_at_stop(tau_s, dt)
+            self._held_s += dt
+        return t_stop
+
     def _project(self, robot: Pose) -> None:
         """Project the robot onto the window near its progress; count waypoints reached."""
         ws = self.path.waypoint_s
-        tol = self.path.limits.arrival_tolerance_m
+        accept = self.path.waypoint_accept_m
         s_prev = self.robot_s_m
         s_next_wp = ws[self._reached] if self._reached < len(ws) else self.path.length_m
         hi = min(s_prev + self.window_m, s_next_wp)
-        lo = min(max(s_prev - self.window_m, ws[self._reached - 1] - tol), hi)
+        lo = min(max(s_prev - self.window_m, ws[self._reached - 1] - accept[self._reached - 1]),
+                 hi)
         s = self.path.project_within(robot.x, robot.y, lo, hi, s_prev)
         self._robot_s = s
         self._robot_xy = (robot.x, robot.y)
-        reached = bisect_right(ws, s + tol, self._reached)  # along the path
+        reached = self._reached
+        while reached < len(ws) and ws[reached] <= s + accept[reached]:  # along the path
+            reached += 1
         while reached < len(ws):  # or by the robot's own position, next one first
             x, y = self._next_xy if reached == self._reached else self._point_xy(reached)
-            if math.hypot(robot.x - x, robot.y - y) > tol:
+            if math.hypot(robot.x - x, robot.y - y) > accept[reached]:
                 break
             reached += 1
         if reached != self._reached:

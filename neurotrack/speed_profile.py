@@ -5,7 +5,9 @@ acceleration (v^2 |kappa| <= a_lat) and yaw rate (v |kappa| <= w_max), using the
 largest curvature of each cell, and by the paper's start-up ramp
 vd(t) = v0 + (vc - v0)(1 - exp(-t/tau)) mapped to arc length. Forward and
 backward passes then bound |dv/dt| by max_accel, and the speed is 0 at the last
-point. Within a cell the acceleration is constant (v^2 linear in s), which makes
+point and at every stop. A path whose legs have their own cruise speeds caps each
+cell by the slower of the legs at its two ends (:func:`cell_cruise`). Within a
+cell the acceleration is constant (v^2 linear in s), which makes
 the time parameterisation exact and keeps every cap inside the cell. Pieces are
 the rows (s0, L, x0, y0, th0, k0, c) of ``neurotrack.path_geometry``.
 """
@@ -13,6 +15,7 @@ the rows (s0, L, x0, y0, th0, k0, c) of ``neurotrack.path_geometry``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,16 +163,23 @@ def ramp_ceiling(s_nodes: FloatArray, limits: PathLimits, start_speed_mps: float
 
 
 def speed_profile(
-    s_nodes: FloatArray, cell_kappa: FloatArray, limits: PathLimits, start_speed_mps: float
+    s_nodes: FloatArray, cell_kappa: FloatArray, limits: PathLimits, start_speed_mps: float,
+    cell_cruise: FloatArray | None = None, stop_s: Sequence[float] = (),
 ) -> FloatArray:
-    """Node speeds [m/s] within every cap, |dv/dt| <= max_accel, 0 at the end."""
+    """Node speeds [m/s] within every cap, |dv/dt| <= max_accel, 0 at the end.
+
+    Args:
+        cell_cruise: the cruise cap of each cell [m/s]; None: ``limits.cruise_speed_mps``
+            everywhere (which then only shapes the start-up ramp).
+        stop_s: arc lengths [m] where the path comes to rest (each must be a node).
+    """
     accel = limits.max_accel_mps2
     with np.errstate(divide="ignore"):
         cap = np.minimum(
             np.sqrt(limits.max_lateral_accel_mps2 / cell_kappa),
             limits.max_yaw_rate_rad_s / cell_kappa,
         )
-    cell_cap = np.minimum(cap, limits.cruise_speed_mps)
+    cell_cap = np.minimum(cap, limits.cruise_speed_mps if cell_cruise is None else cell_cruise)
     ceiling = np.minimum(np.concatenate([[np.inf], cell_cap]), np.concatenate([cell_cap, [np.inf]]))
     ceiling = np.minimum(ceiling, ramp_ceiling(s_nodes, limits, start_speed_mps))
     # A takeover faster than the caps brakes from its start speed at max_accel: the
@@ -177,6 +187,11 @@ def speed_profile(
     # alternative is a speed step at t = 0).
     braking = np.sqrt(np.maximum(0.0, start_speed_mps**2 - 2.0 * accel * s_nodes))
     ceiling = np.maximum(ceiling, braking)
+    for s in stop_s:
+        k = int(np.argmin(np.abs(s_nodes - s)))
+        if abs(float(s_nodes[k]) - s) > 1e-6:
+            raise ValueError(f"a stop at s = {s} m is not a node of the grid")  # a bug
+        ceiling[k] = 0.0
     ceiling[0], ceiling[-1] = start_speed_mps, 0.0
     ds2a = (2.0 * accel * np.diff(s_nodes)).tolist()
     v2 = (ceiling * ceiling).tolist()
@@ -186,6 +201,21 @@ def speed_profile(
         v2[k] = min(v2[k], v2[k + 1] + ds2a[k])
     speeds: FloatArray = np.sqrt(np.array(v2))
     return speeds
+
+
+def cell_cruise(s_nodes: FloatArray, waypoint_s: Sequence[float],
+                leg_speeds_mps: Sequence[float]) -> FloatArray:
+    """The cruise cap of each cell [m/s]: the slower of the legs its two ends lie on.
+
+    Leg i runs from ``waypoint_s[i - 1]`` to ``waypoint_s[i]`` at ``leg_speeds_mps[i]``
+    (the entry for the first point is unused); beyond the last point the last leg's.
+    """
+    ws = np.asarray(waypoint_s, dtype=np.float64)
+    speeds = np.asarray(leg_speeds_mps, dtype=np.float64)
+    leg = np.clip(np.searchsorted(ws, s_nodes, side="left"), 1, len(ws) - 1)
+    at_node = speeds[leg]
+    cruise: FloatArray = np.minimum(at_node[:-1], at_node[1:])
+    return cruise
 
 
 class PathBudgetError(ValueError):
@@ -204,12 +234,14 @@ class PathBudgetError(ValueError):
         self.budget = budget
 
 
-def fine_zones(limits: PathLimits, start_speed_mps: float) -> tuple[float, float]:
+def fine_zones(limits: PathLimits, start_speed_mps: float,
+               top_speed_mps: float | None = None) -> tuple[float, float]:
     """(fine_m, fine_until_m) for :func:`node_grid`: how far from a straight's ends the
-    speed can still change (accelerating to or braking from the faster of cruise and
-    start speed), and how far the start-up ramp and a takeover's braking reach [m]."""
+    speed can still change (accelerating to or braking from the fastest of cruise, the
+    fastest leg ``top_speed_mps`` and start speed), and how far the start-up ramp and a
+    takeover's braking reach [m]."""
     a = limits.max_accel_mps2
-    v = max(limits.cruise_speed_mps, start_speed_mps)
+    v = max(limits.cruise_speed_mps, start_speed_mps, top_speed_mps or 0.0)
     margin = 2.0 * _STRAIGHT_CELL_M
     fine_m = v * v / (2.0 * a) + margin
     ramp_m = 10.0 * limits.start_tau_s * limits.cruise_speed_mps  # ramp_ceiling's reach
@@ -226,22 +258,25 @@ def _ramp_nodes(limits: PathLimits, start_speed_mps: float) -> FloatArray:
     return ramp_s
 
 
-def count_nodes(pieces: FloatArray, limits: PathLimits, start_speed_mps: float) -> int:
+def count_nodes(pieces: FloatArray, limits: PathLimits, start_speed_mps: float,
+                top_speed_mps: float | None = None) -> int:
     """How many nodes :func:`grid_for` makes (at most), without making them."""
     ramp = _ramp_nodes(limits, start_speed_mps)
-    return grid_size(pieces, len(ramp), *fine_zones(limits, start_speed_mps))
+    return grid_size(pieces, len(ramp), *fine_zones(limits, start_speed_mps, top_speed_mps))
 
 
 def grid_for(pieces: FloatArray, limits: PathLimits, start_speed_mps: float,
-             max_nodes: int | None = None) -> FloatArray:
+             max_nodes: int | None = None, top_speed_mps: float | None = None) -> FloatArray:
     """Node grid with the ramp resolved: nodes where the ramp is at t = k tau / 50.
+
+    ``top_speed_mps``: the fastest leg, if legs have their own speeds.
 
     Raises:
         PathBudgetError: if it would hold more than ``max_nodes`` nodes (checked
             before any node is made).
     """
     ramp = _ramp_nodes(limits, start_speed_mps)
-    fine_m, fine_until_m = fine_zones(limits, start_speed_mps)
+    fine_m, fine_until_m = fine_zones(limits, start_speed_mps, top_speed_mps)
     if max_nodes is not None:
         nodes = grid_size(pieces, len(ramp), fine_m, fine_until_m)
         if nodes > max_nodes:

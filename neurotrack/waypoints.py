@@ -31,6 +31,21 @@ that turn is still too tight for the start speed, the path keeps the
 deceleration limit (no speed step at t = 0) and exceeds the curvature caps until
 it has slowed.
 
+Stops and leg speeds. ``options`` (one :class:`WaypointOptions` per point) asks
+for more than a position: a point with ``hold_s > 0`` is a stop, where the path
+passes exactly through the point (no fillet) and comes to rest; it leaves along
+the heading it arrived with and turns onto the next leg by the same virtual
+corners a takeover start uses (so a stop may also reverse the path, which a
+fillet cannot). ``speed_mps`` is the cruise speed of the leg *to* that point
+(from the previous point's closest path point to this one's), in place of
+``limits.cruise_speed_mps``; every other cap and the acceleration limit still
+apply, so the speed changes smoothly, before the corner for a slower leg and
+after it for a faster one. How long to wait at a stop and when a point counts
+as reached (``accept_radius_m``) are the governor's (``neurotrack.governor``);
+the path carries them as :attr:`WaypointPath.waypoint_hold_s` and
+:attr:`WaypointPath.waypoint_accept_m`. Without ``options`` the path is exactly
+what it was before they existed.
+
 Input rules. Points must be finite; consecutive points closer than
 ``MERGE_DISTANCE_M`` are merged (not rejected), and fewer than two distinct
 points is an error. A corner that turns by more than ``MAX_DEFLECTION_RAD``
@@ -44,8 +59,11 @@ limits and speed profile ``neurotrack.speed_profile``, the nearest-chord index
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from bisect import bisect_left, bisect_right
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -66,6 +84,7 @@ from neurotrack.path_query import ChordIndex
 from neurotrack.speed_profile import (
     PathBudgetError,
     PathLimits,
+    cell_cruise,
     cell_kappa,
     count_nodes,
     grid_for,
@@ -74,7 +93,7 @@ from neurotrack.speed_profile import (
 
 __all__ = [
     "MAX_DEFLECTION_RAD", "MAX_PATH_NODES", "MERGE_DISTANCE_M", "PathBudgetError", "PathLimits",
-    "Points", "WaypointPath", "path_nodes",
+    "Points", "WaypointOptions", "WaypointPath", "path_nodes",
 ]
 
 #: The most arc-length nodes one path may have. A node costs about 0.45 kB and
@@ -85,7 +104,94 @@ __all__ = [
 MAX_PATH_NODES = 150_000
 
 
-def path_nodes(points_xy: Points, limits: PathLimits) -> int:
+@dataclass(frozen=True, slots=True)
+class WaypointOptions:
+    """What a mission asks of one waypoint beyond its position.
+
+    Attributes:
+        hold_s: stop at the point and wait this long before going on [s] (0: pass
+            through; MAV_CMD_NAV_WAYPOINT param1).
+        accept_radius_m: the point counts as reached within this distance [m];
+            None: ``PathLimits.arrival_tolerance_m`` (NAV_WAYPOINT param2).
+        speed_mps: cruise speed of the leg to this point [m/s]; None:
+            ``PathLimits.cruise_speed_mps`` (MAV_CMD_DO_CHANGE_SPEED before it).
+    """
+
+    hold_s: float = 0.0
+    accept_radius_m: float | None = None
+    speed_mps: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.hold_s) and self.hold_s >= 0.0):
+            raise ValueError(f"hold_s must be finite and >= 0 s, got {self.hold_s!r}")
+        for name in ("accept_radius_m", "speed_mps"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+
+
+_PLAIN = WaypointOptions()
+
+
+def _options_for(points: int, options: Sequence[WaypointOptions] | None
+                 ) -> tuple[WaypointOptions, ...]:
+    if options is None:
+        return (_PLAIN,) * points
+    if len(options) != points:
+        raise ValueError(f"options must give one entry per point: {len(options)} for "
+                         f"{points} points")
+    return tuple(options)
+
+
+@dataclass(frozen=True, slots=True)
+class _Shape:
+    """A path's vertices after the virtual turns are added, and their names."""
+
+    vertices: FloatArray
+    position: list[int]  # index in ``vertices`` of each cleaned vertex
+    names: list[str]
+    stops: list[int]  # indices in ``vertices`` where the path comes to rest
+
+
+def _shape(vertices: FloatArray, index_map: list[int], options: tuple[WaypointOptions, ...],
+           radius_m: float, start: tuple[float, float] | None) -> _Shape:
+    """Add the virtual corners of a start heading (``start`` = (heading, radius)) and
+    of every stop (a stop leaves along its arrival heading, see the module docstring)."""
+    first_input = {v: i for i, v in reversed(list(enumerate(index_map)))}
+    last = len(vertices) - 1
+    stop_vertices = {index_map[i] for i, o in enumerate(options) if i > 0 and o.hold_s > 0.0}
+    rows: list[FloatArray] = [vertices[0]]
+    position, names, stops = [0], ["the start"], []
+
+    def turn(v: int, heading_rad: float, turn_radius_m: float, label: str) -> None:
+        pair = np.vstack([rows[-1], vertices[v + 1]])
+        extra, count = start_vertices(pair, heading_rad, turn_radius_m)
+        rows.extend(extra[1 : 1 + count])
+        names.extend(f"{label} {k}" for k in range(count))
+
+    if start is not None:
+        turn(0, start[0], start[1], "a start-up turn")
+    for v in range(1, last + 1):
+        before = rows[-1]
+        rows.append(vertices[v])
+        position.append(len(rows) - 1)
+        names.append(f"waypoint {first_input[v]}")
+        if v in stop_vertices and v < last:
+            stops.append(len(rows) - 1)
+            arrival = math.atan2(vertices[v][1] - before[1], vertices[v][0] - before[0])
+            turn(v, arrival, radius_m, f"the turn after waypoint {first_input[v]},")
+    stops.append(len(rows) - 1)
+    return _Shape(np.array(rows), position, names, stops)
+
+
+def _leg_speeds(options: tuple[WaypointOptions, ...], limits: PathLimits) -> tuple[float, ...]:
+    """Cruise speed of the leg to each point [m/s] (the first entry is unused)."""
+    cruise = limits.cruise_speed_mps
+    return tuple(cruise if o.speed_mps is None else o.speed_mps for o in options)
+
+
+def path_nodes(points_xy: Points, limits: PathLimits,
+               options: Sequence[WaypointOptions] | None = None) -> int:
     """How many nodes the path from rest through ``points_xy`` needs (its build cost).
 
     Shapes the path (pieces only, about 10 us a waypoint), makes no nodes: a cheap
@@ -95,11 +201,15 @@ def path_nodes(points_xy: Points, limits: PathLimits) -> int:
         ValueError: naming the bad point or corner (as :meth:`WaypointPath.build`).
     """
     vertices, index_map = clean_points(points_xy)
-    first_input = {v: i for i, v in reversed(list(enumerate(index_map)))}
-    names = ["the start"] + [f"waypoint {first_input[v]}" for v in range(1, len(vertices))]
-    deflection, fillet, tangent = fit_corners(vertices, limits.corner_radius_m, names)
-    pieces, _ = lay_pieces(vertices, deflection, fillet, tangent)
-    return count_nodes(pieces, limits, 0.0)
+    opts = _options_for(len(index_map), options)
+    shape = _shape(vertices, index_map, opts, limits.corner_radius_m, None)
+    deflection, fillet, tangent = fit_corners(shape.vertices, limits.corner_radius_m,
+                                              shape.names)
+    pieces, _ = lay_pieces(shape.vertices, deflection, fillet, tangent)
+    speeds = _leg_speeds(opts, limits)
+    ramp = limits if speeds[1] == limits.cruise_speed_mps else dataclasses.replace(
+        limits, cruise_speed_mps=speeds[1])
+    return count_nodes(pieces, ramp, 0.0, max(speeds[1:]))
 
 
 class WaypointPath:
@@ -119,6 +229,8 @@ class WaypointPath:
         "_s_nodes",
         "_t_list",
         "_v_list",
+        "_waypoint_accept_m",
+        "_waypoint_hold_s",
         "_waypoint_s",
         "_x_nodes",
         "_y_nodes",
@@ -148,6 +260,8 @@ class WaypointPath:
         self._x_nodes, self._y_nodes = self._positions(s_nodes)
         self._index = ChordIndex(self._x_nodes, self._y_nodes)
         self._waypoint_s = waypoint_s
+        self._waypoint_hold_s: tuple[float, ...] = (0.0,) * len(waypoint_s)
+        self._waypoint_accept_m = (limits.arrival_tolerance_m,) * len(waypoint_s)
 
     @classmethod
     def build(
@@ -157,6 +271,7 @@ class WaypointPath:
         start_speed_mps: float = 0.0,
         start_heading_rad: float | None = None,
         max_nodes: int = MAX_PATH_NODES,
+        options: Sequence[WaypointOptions] | None = None,
     ) -> WaypointPath:
         """Shape and time a path through ``points_xy`` ([[x, y], ...] [m], ENU).
 
@@ -167,6 +282,8 @@ class WaypointPath:
             start_speed_mps: path speed at t = 0 [m/s] (a takeover while moving).
             start_heading_rad: path heading at t = 0 [rad]; None = along the first leg.
             max_nodes: the node budget (checked before the nodes are made).
+            options: one per point: stops, acceptance radii, leg speeds (see the
+                module docstring); None = none of them.
 
         Raises:
             PathBudgetError: (a ValueError) the path needs more than ``max_nodes``.
@@ -177,26 +294,35 @@ class WaypointPath:
         if start_heading_rad is not None and not math.isfinite(start_heading_rad):
             raise ValueError(f"start_heading_rad must be finite, got {start_heading_rad!r}")
         vertices, index_map = clean_points(points_xy)
+        opts = _options_for(len(index_map), options)
         radius = limits.corner_radius_m
-        virtual = 0
+        start = None
         if start_heading_rad is not None:
             # The start-up turn is sized for the start speed where the first leg allows.
             v0 = start_speed_mps
             start_radius = max(
                 radius, v0 * v0 / limits.max_lateral_accel_mps2, v0 / limits.max_yaw_rate_rad_s
             )
-            vertices, virtual = start_vertices(vertices, start_heading_rad, start_radius)
-        first_input = {v: i for i, v in reversed(list(enumerate(index_map)))}
-        names = ["the start"] + [f"a start-up turn {k}" for k in range(virtual)]
-        names += [f"waypoint {first_input[v]}" for v in range(1, len(vertices) - virtual)]
-        deflection, fillet, tangent = fit_corners(vertices, radius, names)
-        pieces, vertex_s = lay_pieces(vertices, deflection, fillet, tangent)
-        s_nodes = grid_for(pieces, limits, start_speed_mps, max_nodes)
+            start = (start_heading_rad, start_radius)
+        shape = _shape(vertices, index_map, opts, radius, start)
+        deflection, fillet, tangent = fit_corners(shape.vertices, radius, shape.names)
+        pieces, vertex_s = lay_pieces(shape.vertices, deflection, fillet, tangent)
+        speeds = _leg_speeds(opts, limits)
+        # The start-up ramp rises to the first leg's speed.
+        ramp = limits if speeds[1] == limits.cruise_speed_mps else dataclasses.replace(
+            limits, cruise_speed_mps=speeds[1])
+        s_nodes = grid_for(pieces, ramp, start_speed_mps, max_nodes, max(speeds[1:]))
         kappa = cell_kappa(pieces, s_nodes)
-        v_nodes = speed_profile(s_nodes, kappa, limits, start_speed_mps)
-        vertex_of_input = [0 if v == 0 else v + virtual for v in index_map]
-        waypoint_s = tuple(float(vertex_s[v]) for v in vertex_of_input)
-        return cls(pieces, s_nodes, v_nodes, waypoint_s, limits)
+        waypoint_s = tuple(float(vertex_s[shape.position[v]]) for v in index_map)
+        cruise = None if options is None else cell_cruise(s_nodes, waypoint_s, speeds)
+        stop_s = [float(vertex_s[v]) for v in shape.stops]
+        v_nodes = speed_profile(s_nodes, kappa, ramp, start_speed_mps, cruise, stop_s)
+        path = cls(pieces, s_nodes, v_nodes, waypoint_s, limits)
+        path._waypoint_hold_s = tuple(0.0 if i == 0 else o.hold_s for i, o in enumerate(opts))
+        path._waypoint_accept_m = tuple(
+            limits.arrival_tolerance_m if o.accept_radius_m is None else o.accept_radius_m
+            for o in opts)
+        return path
 
     # ------------------------------------------------------------ queries --
 
@@ -214,6 +340,16 @@ class WaypointPath:
     def waypoint_s(self) -> tuple[float, ...]:
         """Arc length [m] where each input waypoint is passed (or closest)."""
         return self._waypoint_s
+
+    @property
+    def waypoint_hold_s(self) -> tuple[float, ...]:
+        """How long the path waits at each input waypoint [s] (0: it passes through)."""
+        return self._waypoint_hold_s
+
+    @property
+    def waypoint_accept_m(self) -> tuple[float, ...]:
+        """Within what distance [m] each input waypoint counts as reached."""
+        return self._waypoint_accept_m
 
     @property
     def end_pose(self) -> Pose:
