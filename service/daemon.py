@@ -48,6 +48,7 @@ from .control.safety import PoseGate, SafetyMonitor, SafetyParams, State
 from .control.scheduler import LoopStats, TickTiming, run_fixed_rate
 from .control.tick import ControlLoop, ControlSurface, TickRecord
 from .errors import InitializationError
+from .logs import RateLimitedLog
 from .mavlink.link import MavlinkLink, MavMessage
 from .mavlink.replay import ReplayWindow, window_for, write_snapshot
 from .mavlink.telemetry import StatusSnapshot, Telemetry
@@ -82,28 +83,6 @@ CLOSE_TIMEOUT_S = 0.3  # real seconds allowed for closing links on the way out
 ENGAGE_TIMEOUT_S = 60.0  # real seconds one engage attempt may take
 REBOOT_GAP_S = 1.5  # clock seconds without a heartbeat (1 Hz) that can mean a reboot
 MISSION_CLOCK = time.monotonic  # the mission server's time: real seconds (see below)
-
-
-class RateLimitedLog:
-    """Logs an event at most once per ``period_s`` real seconds, counting the rest."""
-
-    def __init__(self, logger: logging.Logger, period_s: float = 1.0) -> None:
-        self._logger = logger
-        self._period_s = period_s
-        self._last: dict[str, float] = {}
-        self._suppressed: dict[str, int] = {}
-
-    def log(self, level: int, event: str, fmt: str = "", *args: object) -> None:
-        """Log ``event=<event> <fmt % args>`` unless the same event was logged recently."""
-        now = time.monotonic()
-        last = self._last.get(event)
-        if last is not None and now - last < self._period_s:
-            self._suppressed[event] = self._suppressed.get(event, 0) + 1
-            return
-        self._last[event] = now
-        suppressed = self._suppressed.pop(event, 0)
-        tail = f" suppressed={suppressed}" if suppressed else ""
-        self._logger.log(level, f"event={event} {fmt}{tail}", *args)
 
 
 def path_limits_of(config: Config) -> PathLimits:

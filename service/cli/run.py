@@ -27,6 +27,7 @@ from neurotrack.link.clock import PRECISE_WAIT_S, ScaledClock
 
 from ..config import Config, load_config
 from ..errors import ConfigError, InitializationError
+from ..logs import setup_logging
 from ..transports.base import TransportError
 
 EXIT_OK = 0
@@ -77,11 +78,6 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, object]:
     return out
 
 
-def _setup_logging(level: str) -> None:
-    logging.basicConfig(stream=sys.stderr, level=getattr(logging, level.upper()),
-                        format="%(levelname)s %(name)s %(message)s", force=True)
-
-
 async def _serve(config: Config) -> int:
     from ..daemon import Daemon
 
@@ -106,7 +102,7 @@ def main(command: str, argv: list[str]) -> int:
     except ConfigError as exc:
         print(f"neurotrack {command}: {exc}", file=sys.stderr)
         return EXIT_BAD_CONFIG
-    _setup_logging(config.storage.log_level)
+    setup_logging(config.storage.log_level)
     try:
         return asyncio.run(_serve(config))
     except ConfigError as exc:  # raised by a backend checking its section (e.g. the DBC)
