@@ -3,9 +3,10 @@
 ::
 
     config ──> Daemon.run(stop)
-                 ├─ transport (registry: mavlink | can | memory) ── open: vehicle heard
+                 ├─ transport (registry: mavlink | can | memory) ── open: link up, the
+                 │                                     vehicle not awaited (WAITING until heard)
                  ├─ GCS MavlinkLink (optional)         mission server + telemetry on
-                 │                                     both MAVLink links
+                 │                                     both MAVLink links, from the start
                  ├─ READY=1 (systemd)
                  └─ TaskGroup
                       ├─ receive pump:  transport events -> ControlLoop.on_pose / on_vehicle
@@ -44,7 +45,7 @@ from neurotrack.waypoints import PathLimits, WaypointPath
 from .config import Config
 from .control.limits import CommandLimiter
 from .control.reference import MissionReference, PathRequest
-from .control.safety import PoseGate, SafetyMonitor, SafetyParams, State
+from .control.safety import PoseGate, SafetyMonitor, SafetyParams, Severity, State
 from .control.scheduler import LoopStats, TickTiming, run_fixed_rate
 from .control.tick import ControlLoop, ControlSurface, TickRecord
 from .errors import InitializationError
@@ -83,6 +84,20 @@ CLOSE_TIMEOUT_S = 0.3  # real seconds allowed for closing links on the way out
 ENGAGE_TIMEOUT_S = 60.0  # real seconds one engage attempt may take
 REBOOT_GAP_S = 1.5  # clock seconds without a heartbeat (1 Hz) that can mean a reboot
 MISSION_CLOCK = time.monotonic  # the mission server's time: real seconds (see below)
+# A state change is logged at the level its STATUSTEXT severity means.
+SEVERITY_LEVEL = {Severity.ERROR: logging.ERROR, Severity.WARNING: logging.WARNING,
+                  Severity.NOTICE: logging.INFO, Severity.INFO: logging.INFO}
+
+
+def awaited_text(config: Config) -> str:
+    """What the daemon waits for before anything else, in words (the WAITING reason)."""
+    url = config.link_url
+    if url.kind == "mavlink":
+        return (f"a HEARTBEAT from autopilot {config.link.autopilot_system}/"
+                f"{config.link.autopilot_component} on {config.link.url}")
+    if url.kind == "can":
+        return f"pose frames on {config.link.url}"
+    return f"vehicle status on {config.link.url}"
 
 
 def path_limits_of(config: Config) -> PathLimits:
@@ -114,7 +129,7 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
     hold_after_s = min(max(3.0 / config.loop.rate_hz, 2.5 / config.link.stream_rate_hz),
                        0.5 * safety.pose_timeout_s)
     return ControlLoop(
-        poses=PoseGate(params), safety=SafetyMonitor(params),
+        poses=PoseGate(params), safety=SafetyMonitor(params, awaited_text(config)),
         reference=MissionReference(path_limits, path.max_lead_m, defer_builds=defer_builds),
         tracker=tracker, limiter=CommandLimiter(rover_limits), hold_after_s=hold_after_s)
 
@@ -164,6 +179,7 @@ class Daemon:
         # Uploaded missions are checked (can their path be built within budget?) here,
         # off the event loop: ~90 ms for 2000 items would cost ticks.
         self._checker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mission-check")
+        self._link_problem: str | None = None
 
     # ----------------------------------------------------------------- setup
 
@@ -196,7 +212,7 @@ class Daemon:
         return MavlinkLink(url.pymavlink, name="gcs", source_system=self.config.link.system_id,
                            source_component=self.config.link.component_id,
                            signing_key=self.config.signing_key, clock=self.clock.now,
-                           trusted=_from_ground_station)
+                           trusted=_from_ground_station, speedup=self.clock.speedup)
 
     def _make_telemetry(self) -> Telemetry | None:
         if not self.links:
@@ -218,7 +234,10 @@ class Daemon:
             _log.info("event=signing_state_restored path=%s", self._signing_path())
         self.missions = self._make_mission_server()
         _log.info("event=opening link=%s", self.config.link.url)
-        await self.transport.open()
+        await self.transport.open(wait_for_peer=False)
+        self._link_problem = self.transport.link_problem
+        self.control.on_link(self._link_problem)
+        _log.info("event=state new=waiting reason=%r", self.control.reason)
         if isinstance(self.transport, MavlinkTransport):
             self.links.append(self.transport.link)
         if self.config.link.gcs_url is not None:
@@ -256,16 +275,10 @@ class Daemon:
             TransportError: a link cannot be opened.
         """
         try:
-            opening = asyncio.ensure_future(self._open())
-            stopped = asyncio.ensure_future(stop.wait())
-            await asyncio.wait({opening, stopped}, return_when=asyncio.FIRST_COMPLETED)
-            if not opening.done():
-                opening.cancel()
-                with contextlib.suppress(asyncio.CancelledError):
-                    await opening
-                return 0
-            stopped.cancel()
-            opening.result()
+            # Opening binds and starts links; it never waits for the vehicle (WAITING
+            # says what is awaited), so READY=1 and the ground-station endpoint come
+            # at once and a late autopilot never fails the service's start.
+            await self._open()
             self.notifier.ready(self._status_text())
             _log.info("event=ready rate_hz=%g controller=%s", self.config.loop.rate_hz,
                       self.config.controller.type)
@@ -430,6 +443,10 @@ class Daemon:
                 self._build = (wanted, asyncio.ensure_future(asyncio.to_thread(wanted.build)))
 
     async def _tick(self, timing: TickTiming) -> None:
+        problem = self.transport.link_problem
+        if problem != self._link_problem:
+            self._link_problem = problem
+            self.control.on_link(problem)
         self._service_builds(timing.now_s)
         began = time.perf_counter()
         record = self.control.tick(timing)
@@ -446,8 +463,9 @@ class Daemon:
 
     def _report(self, record: TickRecord, timing: TickTiming, compute_s: float) -> None:
         for tr in record.transitions:
-            _log.info("event=state old=%s new=%s reason=%r", tr.old.name.lower(),
-                      tr.new.name.lower(), tr.reason)
+            _log.log(SEVERITY_LEVEL.get(tr.severity, logging.INFO),
+                     "event=state old=%s new=%s reason=%r", tr.old.name.lower(),
+                     tr.new.name.lower(), tr.reason)
         if timing.missed:
             self._limited.log(logging.WARNING, "overrun", "missed=%d total=%d", timing.missed,
                               self.stats.missed)
@@ -481,7 +499,7 @@ class Daemon:
             rejected_poses=self.rejected_poses,
             waypoint_index=self._item_seq(record.waypoint_index),
             pose_age_s=record.pose_age_s, progress=record.progress,
-            engaged=record.engaged, reason=record.reason,
+            engaged=record.engaged, reason=record.reason, severity=record.severity,
             mode=None if vehicle is None else vehicle.custom_mode,
             armed=None if vehicle is None else vehicle.armed,
             vehicle_age_s=None if vehicle is None else max(record.t - vehicle.stamp_s, 0.0),

@@ -27,7 +27,7 @@ WATCHER_SYSTEM = 255  # a ground station
 WATCHER_COMPONENT = 25  # MAV_COMP_ID_USER1: not the upload client's 190
 HEARTBEAT_PERIOD_S = 1.0
 
-STATE_NAMES = {0: "idle", 1: "tracking", 2: "stopping", 3: "holding"}
+STATE_NAMES = {0: "idle", 1: "tracking", 2: "stopping", 3: "holding", 4: "waiting"}
 STATE_TRACKING = 1
 STATE_HOLDING = 3
 STATE_IDLE = 0

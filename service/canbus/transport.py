@@ -199,7 +199,7 @@ class CanTransport(Transport):
             problems = [ConfigProblem(f"can.{key}", msg) for key, msg in exc.problems]
             raise ConfigError(problems) from exc
 
-    async def _open(self) -> None:
+    async def _open(self, wait_for_peer: bool) -> None:
         xy = self.codec.pose_xy
         pose_frames = (xy, self.codec.pose_theta)
         self._bus = open_bus(
@@ -210,6 +210,8 @@ class CanTransport(Transport):
         self._notifier = can.Notifier(
             self._bus, [listener], timeout=0.05, loop=asyncio.get_running_loop()
         )
+        if not wait_for_peer:
+            return
         try:
             async with asyncio.timeout(self._open_timeout_s):
                 await self._heard.wait()

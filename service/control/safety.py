@@ -26,8 +26,13 @@ Two plain classes (no asyncio, no I/O), each the owner of its own state:
        |                                       +----------+
        |                                       zero setpoints keep streaming
        |
-       +-- not engaged (left GUIDED, disarmed, vehicle silent): from every
-           state, zero at once; never re-engaged unless link.auto_engage
+       +-- not engaged (left GUIDED, disarmed): from every state, zero at once;
+           never re-engaged unless link.auto_engage
+
+     WAITING (waiting for the autopilot): nothing heard from the vehicle yet, or
+     nothing for vehicle_timeout_s; from every state, zero at once; the reason
+     names what is awaited (HEARTBEAT from 1/1 on the link) and the link's last
+     error. The first status heard leaves it (for IDLE, then the arrows above).
 
 Why the limits are what they are:
 
@@ -69,6 +74,16 @@ class State(enum.IntEnum):
     TRACKING = 1
     STOPPING = 2
     HOLDING = 3
+    WAITING = 4  # waiting for the autopilot: nothing heard (yet, or for vehicle_timeout_s)
+
+
+class Severity(enum.IntEnum):
+    """How a state change is announced: MAVLink's MAV_SEVERITY numbers (syslog's too)."""
+
+    ERROR = 3  # a mission aborted or failed (cross-track abort, undrivable, controller fault)
+    WARNING = 4  # motion stopped by a fault that may clear (stale pose, autopilot lost)
+    NOTICE = 5  # normal but significant: mission complete, cleared, the pilot took over
+    INFO = 6  # normal progress: tracking, waiting at start, idle for want of a mission
 
 
 class StopReason(enum.Enum):
@@ -86,6 +101,13 @@ class StopReason(enum.Enum):
     def resumable(self) -> bool:
         """True if the stop ends by itself when the cause goes away."""
         return self is StopReason.STALE_POSE
+
+    @property
+    def severity(self) -> Severity:
+        """How a stop for this reason is announced."""
+        if self in (StopReason.MISSION_DONE, StopReason.MISSION_CLEARED, StopReason.SHUTDOWN):
+            return Severity.NOTICE
+        return Severity.WARNING if self is StopReason.STALE_POSE else Severity.ERROR
 
     @property
     def finishes_mission(self) -> bool:
@@ -131,6 +153,7 @@ class Transition:
         reason: why, in words.
         stamp_s: clock time [s].
         resume: entering TRACKING after a resumable stop (the tracker must restart from rest).
+        severity: how the change is announced (STATUSTEXT severity, log level).
     """
 
     old: State
@@ -138,6 +161,7 @@ class Transition:
     reason: str
     stamp_s: float
     resume: bool = False
+    severity: Severity = Severity.INFO
 
 
 class PoseGate:
@@ -209,17 +233,26 @@ class SafetyMonitor:
     :meth:`update` with the pose's stamp (state changes that depend on time), then,
     while TRACKING, :meth:`check_cross_track` / :meth:`mission_done` / :meth:`stop`
     with what the reference and the tracker found. It keeps no pose and no command.
+
+    Args:
+        params: the limits.
+        awaited: what WAITING waits for, in words (the daemon: "a HEARTBEAT from
+            autopilot 1/1 on udpin:127.0.0.1:14550").
     """
 
-    def __init__(self, params: SafetyParams) -> None:
+    def __init__(self, params: SafetyParams, awaited: str = "the vehicle's status") -> None:
         self.params = params
-        self.state = State.IDLE
-        self.reason: str | None = "no mission"
+        self.awaited = awaited
+        self.link_problem: str | None = None
+        self.state = State.WAITING
+        self.reason: str | None = self._waiting_reason(False)
+        self.severity = Severity.INFO
         self.stop_reason: StopReason | None = None
         self.vehicle: VehicleStatus | None = None
         self.has_mission = False
         self.mission_finished = False
-        self._off: str | None = "no vehicle status yet"  # disengaged_reason at the last update
+        self._finished: tuple[str, Severity] = ("mission finished", Severity.NOTICE)
+        self._off: str | None = self.reason  # disengaged_reason at the last update
         self._transitions: list[Transition] = []
 
     # ----------------------------------------------------------------- events
@@ -233,21 +266,32 @@ class SafetyMonitor:
         self.has_mission = has_mission
         self.mission_finished = False
 
+    def on_link(self, problem: str | None) -> None:
+        """The link's last error ("connection refused", "device absent"), None when fine."""
+        self.link_problem = problem
+
     # ----------------------------------------------------------------- queries
 
     def pose_fresh(self, now: float, pose_stamp_s: float | None) -> bool:
         """True if a pose stamped ``pose_stamp_s`` is younger than pose_timeout_s at ``now``."""
         return pose_stamp_s is not None and now - pose_stamp_s <= self.params.pose_timeout_s
 
+    def _waiting_reason(self, heard: bool) -> str:
+        # No running numbers in it: the reason is announced each time it changes.
+        lost = f": none for {self.params.vehicle_timeout_s:g} s" if heard else ""
+        link = f" (link: {self.link_problem})" if self.link_problem else ""
+        return f"waiting for {self.awaited}{lost}{link}"
+
+    def vehicle_lost(self, now: float) -> bool:
+        """True while nothing has been heard from the vehicle, or not for vehicle_timeout_s."""
+        status = self.vehicle
+        return status is None or now - status.stamp_s > self.params.vehicle_timeout_s
+
     def disengaged_reason(self, now: float) -> str | None:
         """Why setpoints would not move the rover now (None if engaged)."""
         status = self.vehicle
-        if status is None:
-            return "no vehicle status yet"
-        if now - status.stamp_s > self.params.vehicle_timeout_s:
-            # A fixed text: with the age in it, every tick was a new reason, so a new
-            # state event and STATUSTEXT 10 times a second (NT_VAGE carries the age).
-            return f"vehicle silent for more than {self.params.vehicle_timeout_s:g} s"
+        if status is None or self.vehicle_lost(now):
+            return self._waiting_reason(status is not None)
         if not status.guided:
             return f"vehicle in {status.mode_name}, not GUIDED"
         if not status.armed:
@@ -267,12 +311,13 @@ class SafetyMonitor:
     # ----------------------------------------------------------------- transitions
 
     def _go(self, new: State, reason: str, now: float, resume: bool = False,
-            detail: str | None = None) -> None:
+            detail: str | None = None, severity: Severity = Severity.INFO) -> None:
         """Enter ``new``; the transition says ``reason``, :attr:`reason` the ``detail``."""
         if new is self.state and reason == self.reason:
             return
-        self._transitions.append(Transition(self.state, new, reason, now, resume))
+        self._transitions.append(Transition(self.state, new, reason, now, resume, severity))
         self.state = new
+        self.severity = severity
         self.reason = (detail or reason) if new is not State.TRACKING else None
 
     def stop(self, reason: StopReason, now: float, detail: str | None = None) -> None:
@@ -287,7 +332,8 @@ class SafetyMonitor:
             self.stop_reason = reason
             if reason.finishes_mission:
                 self.mission_finished = True
-            self._go(State.STOPPING, reason.value, now, detail=detail)
+                self._finished = (detail or reason.value, reason.severity)
+            self._go(State.STOPPING, reason.value, now, detail=detail, severity=reason.severity)
 
     def mission_done(self, now: float) -> None:
         """The rover reached the last waypoint: stop there."""
@@ -312,16 +358,26 @@ class SafetyMonitor:
         """
         self._off = off = self.disengaged_reason(now)
         if off is not None:
-            self._go(State.IDLE, off, now)
+            self._disengage(off, now)
             return self.state
         if self.state is State.TRACKING:
             self._update_tracking(now, pose_stamp_s, rejection)
         if self.state is State.STOPPING and at_rest:
-            self._go(State.HOLDING, self.reason or "stopped", now)
+            self._go(State.HOLDING, self.reason or "stopped", now, severity=self.severity)
             return self.state  # at least one tick of HOLDING before anything else
-        if self.state in (State.IDLE, State.HOLDING):
+        if self.state in (State.IDLE, State.HOLDING, State.WAITING):
             self._update_at_rest(now, pose_stamp_s)
         return self.state
+
+    def _disengage(self, off: str, now: float) -> None:
+        if self.vehicle_lost(now):
+            # Losing a vehicle that was heard is a fault; waiting at start-up is not.
+            heard = self.vehicle is not None and self.state is not State.WAITING
+            self._go(State.WAITING, off, now,
+                     severity=Severity.WARNING if heard else Severity.INFO)
+        else:
+            moving = self.state in (State.TRACKING, State.STOPPING)
+            self._go(State.IDLE, off, now, severity=Severity.NOTICE if moving else Severity.INFO)
 
     def _update_tracking(self, now: float, pose_stamp_s: float | None,
                          rejection: str | None) -> None:
@@ -332,16 +388,21 @@ class SafetyMonitor:
             self.stop(StopReason.STALE_POSE, now, detail)
 
     def _update_at_rest(self, now: float, pose_stamp_s: float | None) -> None:
+        resting = self.state in (State.IDLE, State.WAITING)  # not HOLDING
         if not self.has_mission:
             self._go(State.IDLE, "no mission", now)
             return
         if self.mission_finished:
-            if self.state is State.IDLE:
-                self._go(State.HOLDING, self.reason or "mission finished", now)
+            if resting:
+                reason, severity = self._finished
+                self._go(State.HOLDING, reason, now, severity=severity)
             return
         if not self.pose_fresh(now, pose_stamp_s):
-            if self.state is State.IDLE:
-                self.reason = "no pose" if pose_stamp_s is None else "pose stale or rejected"
+            reason = "no pose" if pose_stamp_s is None else "pose stale or rejected"
+            if self.state is State.WAITING:
+                self._go(State.IDLE, reason, now)
+            elif self.state is State.IDLE:
+                self.reason = reason  # a detail of IDLE, not worth an announcement
             return
         resume = self.state is State.HOLDING and self.stop_reason is StopReason.STALE_POSE
         self.stop_reason = None

@@ -31,7 +31,7 @@ from neurotrack.waypoints import WaypointPath
 from ..transports.base import PoseSample, VehicleStatus
 from .limits import CommandLimiter
 from .reference import Install, MissionReference, PathRequest
-from .safety import PoseGate, SafetyMonitor, State, StopReason, Transition
+from .safety import PoseGate, SafetyMonitor, Severity, State, StopReason, Transition
 from .scheduler import TickTiming
 
 _log = logging.getLogger(__name__)
@@ -44,7 +44,7 @@ class TickRecord:
 
     Attributes:
         t: clock time of the tick [s].
-        state: safety state name ("idle", "tracking", "stopping", "holding").
+        state: safety state name ("idle", "tracking", "stopping", "holding", "waiting").
         pose: the pose used (None if there is none).
         pose_age_s: its age [s].
         ref: the desired state (None when not tracking).
@@ -58,6 +58,7 @@ class TickRecord:
         engaged: the vehicle was GUIDED, armed and heard from.
         rejected_poses: pose samples the gate has refused so far (count).
         transitions: the state changes since the previous tick (oldest first).
+        severity: MAV_SEVERITY with which the state and reason are announced.
     """
 
     t: float
@@ -75,6 +76,7 @@ class TickRecord:
     engaged: bool = False
     rejected_poses: int = 0
     transitions: tuple[Transition, ...] = ()
+    severity: int = int(Severity.INFO)
 
 
 class ControlSurface(Protocol):
@@ -95,6 +97,8 @@ class ControlSurface(Protocol):
     def on_pose(self, sample: PoseSample) -> str | None: ...
 
     def on_vehicle(self, status: VehicleStatus) -> None: ...
+
+    def on_link(self, problem: str | None) -> None: ...
 
     def set_mission(self, waypoints_enu: Sequence[tuple[float, float]],
                     start_index: int) -> None: ...
@@ -178,6 +182,10 @@ class ControlLoop:
         """The vehicle's mode and armed state arrived."""
         self.safety.on_vehicle(status)
 
+    def on_link(self, problem: str | None) -> None:
+        """The link's last error changed ("connection refused"; None: the link is up)."""
+        self.safety.on_link(problem)
+
     def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int) -> None:
         """Load a mission (empty = cleared); a running one is taken over without a jump."""
         tracking = self.safety.state is State.TRACKING
@@ -224,7 +232,7 @@ class ControlLoop:
                           None if stamp is None else now - stamp, ref, error, cross, command,
                           timing.jitter_s, self.reference.waypoint_index,
                           self.reference.progress, self.safety.reason, self.safety.engaged,
-                          self.poses.rejected, tuple(changes))
+                          self.poses.rejected, tuple(changes), int(self.safety.severity))
 
     def _follow(self, sample: PoseSample | None, now: float) -> list[Transition]:
         """React to the state changes: entering TRACKING restarts the tracker and the path."""

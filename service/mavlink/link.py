@@ -118,6 +118,8 @@ class MavlinkLink:
         clock: the daemon clock [s] used for the ``last_heard`` stamps.
         heartbeat_rate_hz: our own HEARTBEAT rate [Hz]; 0 sends none.
         mav_type: the MAV_TYPE our heartbeat announces.
+        speedup: clock seconds per real second (accelerated SITL), for the wire's
+            reconnect delays.
 
     Raises:
         LinkUrlError: the URL is not a MAVLink URL of neurotrack.link.urls' grammar.
@@ -136,6 +138,7 @@ class MavlinkLink:
         heartbeat_rate_hz: float = 1.0,
         mav_type: int = mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
         trusted: Callable[[MavMessage], bool] | None = None,
+        speedup: float = 1.0,
     ) -> None:
         self.name = name
         if isinstance(url, LinkUrl):
@@ -167,6 +170,7 @@ class MavlinkLink:
         self._clock = clock
         self._heartbeat_period_s = 1.0 / heartbeat_rate_hz if heartbeat_rate_hz > 0 else None
         self._mav_type = mav_type
+        self._speedup = speedup
         self._handlers: list[MessageHandler] = []
         self._last_heard: dict[tuple[int, int], float] = {}
         # (handler, message type, exception type) -> (last logged at [s], suppressed since)
@@ -190,7 +194,7 @@ class MavlinkLink:
             return
         if self._state == "closed":
             raise MavlinkLinkError(f"link {self.name!r} ({self.url}) was closed; make a new one")
-        wire = make_wire(self.address, self._on_bytes, self.counters)
+        wire = make_wire(self.address, self._on_bytes, self.counters, self._speedup)
         try:
             await wire.start()
         except (OSError, ValueError) as exc:
@@ -221,6 +225,11 @@ class MavlinkLink:
     def is_open(self) -> bool:
         """True between open() and close()."""
         return self._state == "open"
+
+    @property
+    def problem(self) -> str | None:
+        """Why the endpoint is down right now ("connection refused"), None while it is up."""
+        return None if self._wire is None else self._wire.problem
 
     @property
     def local_port(self) -> int | None:

@@ -4,13 +4,16 @@ The control loop hands :meth:`Telemetry.publish` a :class:`StatusSnapshot` every
 tick; values go out on every link at most ``rate_hz`` times a second (names in
 docs/ARCHITECTURE.md, decoded by ``neurotrack status``), and a change of state
 (or of the reason for it) goes out at once as a STATUSTEXT, chunked per MAVLink 2
-when longer than 50 characters. An unknown quantity (no pose yet, no mission) is
-sent as NaN: a NAMED_VALUE_FLOAT has no "absent", and a stale number would lie.
+when longer than 50 characters, with the severity the safety layer gave the change
+(``Severity``: ERROR for an abort or a failure, WARNING for a fault that stopped the
+rover, NOTICE for a mission complete or cleared, INFO for normal progress). An
+unknown quantity (no pose yet, no mission) is sent as NaN: a NAMED_VALUE_FLOAT has
+no "absent", and a stale number would lie.
 A daemon that has lost its vehicle (no status for ``safety.vehicle_timeout_s``)
 publishes none of what it knew about it: mode, armed, position, speed, current
 item and progress go out unknown (:meth:`StatusSnapshot.without_vehicle`).
 
-    NT_STATE    0 idle, 1 tracking, 2 stopping, 3 holding
+    NT_STATE    0 idle, 1 tracking, 2 stopping, 3 holding, 4 waiting (for the autopilot)
     NT_XTRACK   cross-track error [m]          NT_POSERR  position error [m]
     NT_RATE     control loop rate [Hz]         NT_MISSED  missed ticks (count)
     NT_REJECT   rejected poses (count)         NT_WP      current mission item (seq)
@@ -37,7 +40,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-STATE_CODES: dict[str, int] = {"idle": 0, "tracking": 1, "stopping": 2, "holding": 3}
+STATE_CODES: dict[str, int] = {"idle": 0, "tracking": 1, "stopping": 2, "holding": 3,
+                               "waiting": 4}
 STATE_NAMES: dict[int, str] = {code: name for name, code in STATE_CODES.items()}
 
 NAMES = (
@@ -47,6 +51,7 @@ NAMES = (
 )
 
 SEVERITY_WARNING = 4  # MAV_SEVERITY_WARNING
+SEVERITY_NOTICE = 5  # MAV_SEVERITY_NOTICE
 SEVERITY_INFO = 6  # MAV_SEVERITY_INFO
 STATUSTEXT_CHUNK = 50
 CMD_REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE
@@ -59,7 +64,7 @@ class StatusSnapshot:
     """What the daemon is doing, as published.
 
     Attributes:
-        state: "idle", "tracking", "stopping" or "holding".
+        state: "idle", "tracking", "stopping", "holding" or "waiting".
         cross_track_m: distance from the path [m], None without pose or path.
         pos_error_m: distance to the reference point [m], None without one.
         rate_hz: measured control loop rate [Hz].
@@ -79,6 +84,7 @@ class StatusSnapshot:
         y_m: the rover's position, y north [m], None without a pose.
         speed_mps: ground speed reported by the pose source [m/s], None if it has none.
         command_speed_mps: the speed command last sent [m/s].
+        severity: MAV_SEVERITY of the STATUSTEXT announcing this state and reason.
     """
 
     state: str
@@ -99,6 +105,7 @@ class StatusSnapshot:
     y_m: float | None = None
     speed_mps: float | None = None
     command_speed_mps: float | None = None
+    severity: int = SEVERITY_INFO
 
     def without_vehicle(self) -> StatusSnapshot:
         """This snapshot with everything known only from the vehicle unknown.
@@ -195,8 +202,7 @@ class Telemetry:
         key = (snapshot.state, snapshot.reason)
         if key != self._announced:
             self._announced = key
-            severity = SEVERITY_WARNING if snapshot.state == "stopping" else SEVERITY_INFO
-            self._state_text = (state_text(snapshot), severity)
+            self._state_text = (state_text(snapshot), snapshot.severity)
             self.send_text(*self._state_text)
         if self._next_values_s is None or now >= self._next_values_s:
             self._next_values_s = now + self.period_s

@@ -14,7 +14,8 @@ Stream rates: ArduPilot streams at 1 Hz unless asked. After the first heartbeat 
 send SET_MESSAGE_INTERVAL for LOCAL_POSITION_NED and ATTITUDE, and
 :class:`StreamRateMonitor` asks again whenever the observed rate falls below
 ``min_rate_fraction`` of the request (a GCS overwrote it), when the autopilot's
-boot time goes backwards (it rebooted) and when its heartbeat returns after a gap.
+boot time goes backwards (it rebooted), when its heartbeat returns after a gap and
+when the wire reconnects (a TCP autopilot restarted, a serial device back).
 
 Engagement (``engage``, only with ``auto_engage``): DO_SET_MODE GUIDED, then ARM,
 each retried every ``engage_retry_s`` until HEARTBEAT shows it (an ACK is never
@@ -90,6 +91,7 @@ class MavlinkTransportOptions:
         auto_engage: engage() may set GUIDED and arm; otherwise it sends nothing.
         signing_key: 32-byte MAVLink 2 signing key, or None.
         clock: the daemon clock [s] (stamps, rate measurement).
+        speedup: clock seconds per real second (accelerated SITL): the wire's retry delays.
         source_system: our sysid.
         source_component: our compid (191 = onboard computer).
         open_timeout_s: open() gives up after this long without a heartbeat [real s];
@@ -113,6 +115,7 @@ class MavlinkTransportOptions:
     auto_engage: bool = False
     signing_key: bytes | None = None
     clock: Callable[[], float] = time.monotonic
+    speedup: float = 1.0
     source_system: int = 1
     source_component: int = COMPANION_COMPONENT
     open_timeout_s: float | None = None
@@ -159,6 +162,7 @@ class MavlinkTransport(Transport):
             signing_key=options.signing_key,
             clock=options.clock,
             trusted=self._from_autopilot,  # its address is pinned in the reply table
+            speedup=options.speedup,
         )
         self.link.add_handler(self._on_message)
         self._events: asyncio.Queue[object] = asyncio.Queue(maxsize=options.queue_size + 1)
@@ -184,8 +188,11 @@ class MavlinkTransport(Transport):
 
     # ------------------------------------------------------------ Transport hooks
 
-    async def _open(self) -> None:
+    async def _open(self, wait_for_peer: bool) -> None:
         await self.link.open()
+        if not wait_for_peer:
+            self._pump = asyncio.get_running_loop().create_task(self._pump_loop())
+            return
         try:
             async with asyncio.timeout(self.options.open_timeout_s):
                 await self._heartbeat_seen.wait()
@@ -231,6 +238,11 @@ class MavlinkTransport(Transport):
             0.0, 0.0, 0.0,  # acceleration (ignored; ArduPilot drops the message otherwise)
             0.0, float(yaw_rate_enu_to_ned(cmd.w)),  # yaw (ignored), yaw_rate [rad/s] cw+
         )
+
+    @property
+    def link_problem(self) -> str | None:
+        """The link's last error while it is down (e.g. "connection refused"), else None."""
+        return self.link.problem
 
     @property
     def vehicle_status(self) -> VehicleStatus | None:
@@ -306,8 +318,13 @@ class MavlinkTransport(Transport):
 
     async def _pump_loop(self) -> None:
         """Periodic work: stream-rate checks, origin requests, text timeouts."""
+        connects_seen = self.link.counters["connects"]
         while True:
             now = self._clock()
+            connects = self.link.counters["connects"]
+            if connects != connects_seen:  # the wire came back (TCP, serial): ask again
+                connects_seen = connects
+                self._streams.force(now)
             for msg_id in self._streams.poll(now):
                 self._request_interval(msg_id)
             self._maybe_request_origin(now)

@@ -7,6 +7,19 @@ opened with ``timeout=0``), so no thread and no blocking call meets the loop.
 Frames that cannot go anywhere (no UDP peer yet, TCP disconnected, a full send
 buffer) are dropped and counted: a MAVLink stream is periodic and a stale
 setpoint is worse than a missing one.
+
+Links come back by themselves. A TCP client reconnects every ``TCP_RECONNECT_S``.
+A serial port that reads end-of-file, EIO or ENXIO (a cable pulled, a USB
+autopilot re-enumerating on reboot) is closed and reopened with a backoff from
+``SERIAL_RETRY_MIN_S`` doubling to ``SERIAL_RETRY_MAX_S``, and at once when its
+device path reappears (checked every ``SERIAL_RETRY_MIN_S``); a device absent at
+start is waited for the same way. Each outage is logged when it starts and then
+every ``OUTAGE_REPORT_S`` with the time it has lasted (:class:`Outage`), and the
+wire's :attr:`Wire.problem` says what is wrong meanwhile.
+
+A serial port is opened exclusively (``flock`` and ``TIOCEXCL``): a second daemon
+on the same port gets :class:`PortBusyError` naming the port and the process
+holding it, at once, instead of two programs sharing one autopilot link.
 """
 
 from __future__ import annotations
@@ -14,10 +27,13 @@ from __future__ import annotations
 import abc
 import asyncio
 import contextlib
+import errno
 import logging
 import os
+import time
 from collections import Counter, OrderedDict
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from neurotrack.link.urls import LinkUrl
@@ -34,15 +50,94 @@ MAX_UDP_PEERS = 16  # a udpin link replies to at most this many trusted peers
 MAX_UNTRUSTED_PEERS = 8  # ... and this many others; each table least recently heard out
 MAX_WRITE_BUFFER_BYTES = 64 * 1024  # a TCP peer that stops reading loses frames, not memory
 TCP_RECONNECT_S = 1.0  # delay between TCP connection attempts [s]
+SERIAL_RETRY_MIN_S = 0.2  # first delay before reopening a serial port [s]
+SERIAL_RETRY_MAX_S = 2.0  # the backoff doubles up to this [s]
+OUTAGE_REPORT_S = 30.0  # an outage is logged when it starts, then this often [real s]
+_BUSY_ERRNOS = frozenset({errno.EBUSY, errno.EWOULDBLOCK, errno.EAGAIN})
+
+
+class Backoff:
+    """Retry delays: ``first_s``, doubling up to ``max_s``; :meth:`reset` after a success."""
+
+    def __init__(self, first_s: float = SERIAL_RETRY_MIN_S, max_s: float = SERIAL_RETRY_MAX_S):
+        self.first_s = first_s
+        self.max_s = max_s
+        self._next = first_s
+
+    def next_delay(self) -> float:
+        """The delay before the next attempt [s]."""
+        delay, self._next = self._next, min(2.0 * self._next, self.max_s)
+        return delay
+
+    def reset(self) -> None:
+        """The link worked: start again from ``first_s``."""
+        self._next = self.first_s
+
+
+class PortBusyError(OSError):
+    """A serial port another process holds (flock or TIOCEXCL)."""
+
+
+class Outage:
+    """Logs one link outage: when it starts, then every ``OUTAGE_REPORT_S``, then its end.
+
+    Args:
+        what: the link, in words ("serial /dev/ttyACM0").
+        clock: monotonic seconds (real time; a fake clock in tests).
+    """
+
+    def __init__(self, what: str, clock: Callable[[], float] = time.monotonic) -> None:
+        self.what = what
+        self._clock = clock
+        self.problem: str | None = None
+        self._since: float | None = None
+        self._reported_s = 0.0
+        self._attempts = 0
+
+    def failed(self, problem: str, retry: str) -> None:
+        """An attempt failed with ``problem``; ``retry`` says what happens next."""
+        now = self._clock()
+        self._attempts += 1
+        changed = problem != self.problem
+        self.problem = problem
+        if self._since is None:
+            self._since, self._reported_s, self._attempts = now, now, 1
+            log.warning("event=link_down link=%r problem=%r retry=%r", self.what, problem, retry)
+        elif changed or now - self._reported_s >= OUTAGE_REPORT_S:
+            self._reported_s = now
+            log.warning("event=link_still_down link=%r problem=%r down_s=%.0f attempts=%d",
+                        self.what, problem, now - self._since, self._attempts)
+
+    def recovered(self, detail: str) -> None:
+        """The link is up again (logged only if it was down)."""
+        if self._since is not None:
+            log.warning("event=link_up link=%r down_s=%.1f attempts=%d %s", self.what,
+                        self._clock() - self._since, self._attempts, detail)
+        self.problem = None
+        self._since = None
+        self._attempts = 0
 
 
 class Wire(abc.ABC):
-    """A byte pipe for one MAVLink link."""
+    """A byte pipe for one MAVLink link.
 
-    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]):
+    Args:
+        address: the endpoint.
+        on_bytes: called with received bytes, on the event loop.
+        counters: the link's counters (drops, errors, connects).
+        speedup: clock seconds per real second (accelerated SITL): retry delays are
+            in clock seconds, like every other timeout of the daemon.
+    """
+
+    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str],
+                 speedup: float = 1.0):
         self.address = address
         self._on_bytes = on_bytes
         self._counters = counters
+        self._speedup = speedup
+
+    async def _sleep(self, clock_s: float) -> None:
+        await asyncio.sleep(clock_s / self._speedup)
 
     @abc.abstractmethod
     async def start(self) -> None:
@@ -61,20 +156,22 @@ class Wire(abc.ABC):
         """The local port bound, for network wires."""
         return None
 
+    @property
+    def problem(self) -> str | None:
+        """Why the wire is down right now (None while it is up, or cannot tell)."""
+        return None
+
     def _drop(self, reason: str) -> None:
         self._counters["send_dropped"] += 1
         self._counters[f"send_dropped_{reason}"] += 1
 
 
-def make_wire(address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]) -> Wire:
+def make_wire(address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str],
+              speedup: float = 1.0) -> Wire:
     """The wire for a parsed address."""
-    if address.scheme in {"udpin", "udpout"}:
-        return UdpWire(address, on_bytes, counters)
-    if address.scheme == "tcp":
-        return TcpClientWire(address, on_bytes, counters)
-    if address.scheme == "tcpin":
-        return TcpServerWire(address, on_bytes, counters)
-    return SerialWire(address, on_bytes, counters)
+    kinds: dict[str, type[Wire]] = {"udpin": UdpWire, "udpout": UdpWire, "tcp": TcpClientWire,
+                                    "tcpin": TcpServerWire}
+    return kinds.get(address.scheme, SerialWire)(address, on_bytes, counters, speedup)
 
 
 class _Datagrams(asyncio.DatagramProtocol):
@@ -105,8 +202,9 @@ class UdpWire(Wire):
     longer evict the autopilot (issue 10, finding 6).
     """
 
-    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]):
-        super().__init__(address, on_bytes, counters)
+    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str],
+                 speedup: float = 1.0):
+        super().__init__(address, on_bytes, counters, speedup)
         self._transport: asyncio.DatagramTransport | None = None
         self._protocol: _Datagrams | None = None
         self._peers: dict[Any, None] = {}  # every reply address: trusted, then untrusted
@@ -238,18 +336,26 @@ def _stream_write(stream: _Stream, frame: bytes, wire: Wire) -> None:
 class TcpClientWire(Wire):
     """tcp:HOST:PORT, reconnecting every ``TCP_RECONNECT_S`` while the link is open."""
 
-    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]):
-        super().__init__(address, on_bytes, counters)
+    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str],
+                 speedup: float = 1.0):
+        super().__init__(address, on_bytes, counters, speedup)
         self._stream: _Stream | None = None
         self._task: asyncio.Task[None] | None = None
         self._lost = asyncio.Event()
+        self._outage = Outage(f"tcp:{address.host}:{address.port}")
+        self._outage.problem = "not connected yet"
 
     async def start(self) -> None:
         self._task = asyncio.get_running_loop().create_task(self._keep_connected())
 
+    @property
+    def problem(self) -> str | None:
+        return self._outage.problem
+
     async def _keep_connected(self) -> None:
         loop = asyncio.get_running_loop()
         a = self.address
+        retry = f"reconnecting every {TCP_RECONNECT_S:g} s"
         while True:
             self._lost.clear()
             try:
@@ -258,14 +364,16 @@ class TcpClientWire(Wire):
                 )
             except OSError as exc:
                 self._counters["connect_failures"] += 1
-                log.debug("tcp %s:%d: %s", a.host, a.port, exc)
-                await asyncio.sleep(TCP_RECONNECT_S)
+                self._outage.failed(_describe(exc), retry)
+                await self._sleep(TCP_RECONNECT_S)
                 continue
             self._stream = stream
             self._counters["connects"] += 1
+            self._outage.recovered("connected")
             await self._lost.wait()
             self._stream = None
-            await asyncio.sleep(TCP_RECONNECT_S)
+            self._outage.failed("connection closed by the peer", retry)
+            await self._sleep(TCP_RECONNECT_S)
 
     def write(self, frame: bytes) -> None:
         if self._stream is None:
@@ -284,11 +392,19 @@ class TcpClientWire(Wire):
         self._stream = None
 
 
+def _describe(exc: OSError) -> str:
+    """An OSError in a few lower-case words ("connection refused")."""
+    if exc.errno is not None:
+        return os.strerror(exc.errno).lower()
+    return str(exc) or type(exc).__name__
+
+
 class TcpServerWire(Wire):
     """tcpin:HOST:PORT: accepts any number of clients and writes to all of them."""
 
-    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]):
-        super().__init__(address, on_bytes, counters)
+    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str],
+                 speedup: float = 1.0):
+        super().__init__(address, on_bytes, counters, speedup)
         self._server: asyncio.Server | None = None
         self._clients: list[_Stream] = []
 
@@ -326,41 +442,104 @@ class TcpServerWire(Wire):
 
 
 class SerialWire(Wire):
-    """A serial port read through ``loop.add_reader`` on its file descriptor."""
+    """A serial port read through ``loop.add_reader``, reopened whenever it goes away.
 
-    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str]):
-        super().__init__(address, on_bytes, counters)
+    Opened exclusively (``flock``, as pyserial's ``exclusive=True``, then
+    ``TIOCEXCL``). :meth:`start` makes the first attempt itself: a port another
+    process holds raises :class:`PortBusyError` (the daemon exits at once);
+    anything else (the device absent, not yet permitted) is retried in the
+    background (module docstring).
+    """
+
+    def __init__(self, address: LinkUrl, on_bytes: BytesCallback, counters: Counter[str],
+                 speedup: float = 1.0):
+        super().__init__(address, on_bytes, counters, speedup)
         self._port: Any = None
         self._fd: int | None = None
+        self._task: asyncio.Task[None] | None = None
+        self._lost = asyncio.Event()
+        self._heard = False  # bytes arrived since the last open (resets the backoff)
+        self._outage = Outage(f"serial {address.device}")
+
+    @property
+    def problem(self) -> str | None:
+        return self._outage.problem
 
     async def start(self) -> None:
+        self._try_open(at_start=True)  # if it fails, waited for like a port that goes away
+        self._task = asyncio.get_running_loop().create_task(self._keep_open())
+
+    def _try_open(self, at_start: bool = False) -> bool:
+        """One attempt to open the port; True if it is open now."""
         import serial  # pyserial; imported here so network-only installs never need it
 
+        device = self.address.device
         try:
-            self._port = serial.Serial(
-                self.address.device, self.address.baud, timeout=0, write_timeout=0
-            )
+            port = serial.Serial(device, self.address.baud, timeout=0, write_timeout=0,
+                                 exclusive=True)
         except serial.SerialException as exc:
-            raise OSError(str(exc)) from exc
-        self._fd = self._port.fileno()
-        os.set_blocking(self._fd, False)
-        asyncio.get_running_loop().add_reader(self._fd, self._readable)
+            code = exc.errno if isinstance(exc.errno, int) else None
+            if code in _BUSY_ERRNOS:
+                busy = PortBusyError(code, _busy_message(device))
+                if at_start:
+                    raise busy from exc
+                self._outage.failed(str(busy), "retrying")
+                return False
+            problem = _serial_problem(device, code, exc)
+            self._outage.failed(problem, f"retrying every {SERIAL_RETRY_MIN_S:g}-"
+                                         f"{SERIAL_RETRY_MAX_S:g} s and when the device appears")
+            self._counters["open_failures"] += 1
+            return False
+        fd = port.fileno()
+        _set_tiocexcl(fd)
+        os.set_blocking(fd, False)
+        self._port, self._fd, self._heard = port, fd, False
+        self._lost.clear()
+        asyncio.get_running_loop().add_reader(fd, self._readable)
+        self._counters["connects"] += 1
+        self._outage.recovered(f"open at {self.address.baud} baud")
+        return True
+
+    async def _keep_open(self) -> None:
+        backoff = Backoff()
+        while True:
+            if self._fd is not None:
+                await self._lost.wait()
+                if self._heard:  # it worked for a while: a fresh outage
+                    backoff.reset()
+                self._close_port()
+            await self._wait_for_device(backoff.next_delay())
+            self._try_open()
+
+    async def _wait_for_device(self, delay_s: float) -> None:
+        """Sleep ``delay_s``, but return early if the device path appears meanwhile."""
+        path = Path(self.address.device)
+        absent = not path.exists()
+        end = time.monotonic() + delay_s / self._speedup
+        while (left := end - time.monotonic()) > 0.0:
+            await asyncio.sleep(min(left, SERIAL_RETRY_MIN_S / self._speedup))
+            if absent and path.exists():
+                return
 
     def _readable(self) -> None:
         try:
             data = os.read(self._fd, 4096) if self._fd is not None else b""
         except BlockingIOError:
             return
-        except OSError as exc:
-            self._counters["wire_errors"] += 1
-            log.warning("serial %s: %s; closing", self.address.device, exc)
-            self._stop_reading()
+        except OSError as exc:  # EIO, ENXIO: the device went away under us
+            self._went_away(_describe(exc))
             return
         if not data:  # end of file: the device went away
-            self._counters["wire_errors"] += 1
-            self._stop_reading()
+            self._went_away("end of file")
             return
+        self._heard = True
         self._on_bytes(data, None)
+
+    def _went_away(self, problem: str) -> None:
+        self._counters["wire_errors"] += 1
+        self._stop_reading()
+        self._outage.failed(f"{problem}; device gone?", "reopening")
+        self._lost.set()
 
     def write(self, frame: bytes) -> None:
         if self._fd is None:
@@ -383,8 +562,101 @@ class SerialWire(Wire):
                 asyncio.get_running_loop().remove_reader(self._fd)
             self._fd = None
 
-    async def close(self) -> None:
+    def _close_port(self) -> None:
         self._stop_reading()
         if self._port is not None:
-            self._port.close()
+            with contextlib.suppress(Exception):  # a vanished device may fail to close cleanly
+                self._port.close()
             self._port = None
+
+    async def close(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+        self._close_port()
+
+
+def _set_tiocexcl(fd: int) -> None:
+    """Keep other (non-root) programs from opening the port while we hold it."""
+    import fcntl
+    import termios
+
+    with contextlib.suppress(OSError):  # not every device supports it
+        fcntl.ioctl(fd, termios.TIOCEXCL)
+
+
+def _serial_problem(device: str, code: int | None, exc: Exception) -> str:
+    if code in (errno.ENOENT, errno.ENODEV, errno.ENXIO):
+        return f"device {device} absent"
+    if code == errno.EACCES:
+        return f"permission denied on {device} (is the user in the dialout group?)"
+    return str(exc)
+
+
+def _busy_message(device: str) -> str:
+    holder = port_holder(device)
+    who = f"pid {holder[0]} ({holder[1]})" if holder is not None else "another process"
+    return (f"serial port {device} is in use by {who}: two programs cannot share one "
+            "autopilot link (stop the other one, or give this daemon its own port)")
+
+
+def port_holder(device: str, proc: Path = Path("/proc")) -> tuple[int, str] | None:
+    """The (pid, command line) of the process holding ``device``, if one can be seen.
+
+    The flock holder from ``/proc/locks`` first (exactly the process that locked
+    the port, as this daemon does), else any process with the device open.
+    """
+    try:
+        st = os.stat(device)
+    except OSError:
+        return None
+    pid = _flock_holder(st.st_dev, st.st_ino, proc / "locks")
+    if pid is None and st.st_rdev:
+        pid = next((int(p.name) for p in _processes(proc) if _has_open(p, st.st_rdev)), None)
+    if pid is None:
+        return None
+    try:
+        cmdline = (proc / str(pid) / "cmdline").read_bytes()
+    except OSError:
+        cmdline = b""
+    return pid, cmdline.replace(b"\0", b" ").decode(errors="replace").strip() or "?"
+
+
+def _flock_holder(dev: int, ino: int, locks: Path) -> int | None:
+    """The pid of an FLOCK on (dev, ino) in /proc/locks (``1: FLOCK ADVISORY WRITE pid
+    maj:min:ino 0 EOF``, maj and min in hex)."""
+    try:
+        lines = locks.read_text().splitlines()
+    except OSError:
+        return None
+    for line in lines:
+        fields = line.split()
+        if len(fields) < 6 or fields[1] != "FLOCK" or not fields[4].isdigit():
+            continue
+        where = fields[5].split(":")
+        with contextlib.suppress(ValueError):
+            if (len(where) == 3 and os.makedev(int(where[0], 16), int(where[1], 16)) == dev
+                    and int(where[2]) == ino):
+                return int(fields[4])
+    return None
+
+
+def _processes(proc: Path) -> list[Path]:
+    try:
+        return [p for p in proc.iterdir() if p.name.isdigit()]
+    except OSError:
+        return []
+
+
+def _has_open(process: Path, rdev: int) -> bool:
+    try:
+        fds = list((process / "fd").iterdir())
+    except OSError:  # gone, or not ours to see
+        return False
+    for fd in fds:
+        with contextlib.suppress(OSError):
+            if fd.stat().st_rdev == rdev:
+                return True
+    return False

@@ -124,8 +124,14 @@ class Transport(abc.ABC):
         self._opened = False
         self._closed = False
 
-    async def open(self) -> None:
-        """Bring the link up; returns once the rover has been heard from.
+    async def open(self, *, wait_for_peer: bool = True) -> None:
+        """Bring the link up; by default returns once the rover has been heard from.
+
+        Args:
+            wait_for_peer: False returns as soon as the link is up (bound,
+                connecting, or waiting for its device); the rover's arrival is then
+                an event like any other (the daemon serves its ground-station
+                endpoint and says what it waits for meanwhile).
 
         Raises:
             TransportError: the link cannot be opened.
@@ -133,8 +139,13 @@ class Transport(abc.ABC):
         if self._closed:
             raise TransportError("transport was closed; create a new one")
         if not self._opened:
-            await self._open()
+            await self._open(wait_for_peer)
             self._opened = True
+
+    @property
+    def link_problem(self) -> str | None:
+        """The link's last error while it is down ("connection refused"), else None."""
+        return None
 
     async def close(self) -> None:
         """Release the link. Idempotent."""
@@ -191,7 +202,7 @@ class Transport(abc.ABC):
         await self.close()
 
     @abc.abstractmethod
-    async def _open(self) -> None: ...
+    async def _open(self, wait_for_peer: bool) -> None: ...
 
     @abc.abstractmethod
     async def _close(self) -> None: ...

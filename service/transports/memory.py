@@ -123,7 +123,7 @@ class MemoryTransport(Transport):
         """Build from ``link.url: memory:NAME`` (registry hook)."""
         return cls(config.link_url.channel, clock)
 
-    async def _open(self) -> None:
+    async def _open(self, wait_for_peer: bool) -> None:
         self.channel.wakeup()
 
     async def _close(self) -> None:

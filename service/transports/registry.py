@@ -58,6 +58,7 @@ def _make_mavlink(config: Config, clock: Clock, cls: type[Transport]) -> Transpo
         auto_engage=config.link.auto_engage,
         signing_key=config.signing_key,
         clock=clock.now,
+        speedup=clock.speedup,
         source_system=config.link.system_id,
         source_component=config.link.component_id,
         heartbeat_timeout_s=config.safety.vehicle_timeout_s,

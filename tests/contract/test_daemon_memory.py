@@ -316,7 +316,7 @@ def test_stop_event_streams_zero_setpoints_and_returns_zero_quickly(harness: Run
 def test_new_mission_while_tracking_takes_over_without_a_jump(harness: Run) -> None:
     async def test(h: Harness) -> None:
         await h.wait_for(h.daemon.ready.is_set, 10.0)
-        assert h.daemon.state is State.IDLE
+        assert h.daemon.state in (State.IDLE, State.WAITING)  # no mission: not tracking
         first = _mission([(6.0, 0.0)])
         h.daemon._on_mission(first)
         await h.wait_for(lambda: h.rover.vehicle.last_command is not None

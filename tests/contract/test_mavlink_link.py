@@ -172,12 +172,6 @@ async def test_opening_an_address_in_use_fails_naming_the_url() -> None:
         await second.close()
 
 
-async def test_a_missing_serial_device_fails_naming_the_url() -> None:
-    link = MavlinkLink("/dev/does-not-exist-nt,57600", name="ser")
-    with pytest.raises(MavlinkLinkError, match="cannot open /dev/does-not-exist-nt,57600"):
-        await link.open()
-
-
 # ------------------------------------------------------------- handlers, shutdown
 
 

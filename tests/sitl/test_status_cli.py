@@ -192,8 +192,8 @@ async def test_status_reads_a_real_daemon(tmp_path: Path) -> None:
                                     "--timeout-s", "30")
         assert rc == 0, err
         got = json.loads(out)
-        assert got["state"] == "idle"  # a memory link nobody drives: no vehicle, no motion
-        assert got["reason"] == "no vehicle status yet"
+        assert got["state"] == "waiting"  # a memory link nobody drives: no vehicle, no motion
+        assert got["reason"] == "waiting for vehicle status on memory:status-test"
         assert got["engaged"] is False
         assert got["vehicle_stale"] is True
         assert got["rate_hz"] > 10.0

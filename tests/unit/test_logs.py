@@ -83,7 +83,7 @@ def test_a_repeated_condition_is_logged_on_entry_then_every_30_s_with_a_count() 
 
 
 def test_different_events_are_limited_separately() -> None:
-    log, clock, lines = _limited()
+    log, _clock, lines = _limited()
     log.log(logging.INFO, "a")
     log.log(logging.INFO, "b")
     log.log(logging.INFO, "a")

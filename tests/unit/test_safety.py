@@ -13,6 +13,7 @@ from neurotrack.service.control.safety import (
     PoseGate,
     SafetyMonitor,
     SafetyParams,
+    Severity,
     State,
     StopReason,
 )
@@ -74,8 +75,8 @@ class Rig:
 def test_idle_to_tracking_needs_engagement_a_mission_and_a_fresh_pose() -> None:
     rig = Rig()
     assert rig.tick() == STOP
-    assert rig.safety.state is State.IDLE
-    assert rig.safety.reason == "no vehicle status yet"
+    assert rig.safety.state is State.WAITING
+    assert rig.safety.reason == "waiting for the vehicle's status"
     rig.status(guided=False, mode="MANUAL")
     rig.tick()
     assert rig.safety.reason == "vehicle in MANUAL, not GUIDED"
@@ -204,28 +205,39 @@ def test_disarming_while_stopping_drops_straight_to_idle() -> None:
     assert rig.safety.state is State.IDLE
 
 
-def test_a_silent_vehicle_means_idle() -> None:
-    rig = Rig()
-    rig.tracking()
-    rig.clock.advance(PARAMS.vehicle_timeout_s + 0.1)
-    rig.pose()
-    assert rig.tick(Command(1.0, 0.0)) == STOP
-    assert rig.safety.state is State.IDLE
-    assert rig.safety.reason == f"vehicle silent for more than {PARAMS.vehicle_timeout_s:g} s"
-
-
-def test_a_vehicle_staying_silent_is_one_transition_not_one_per_tick() -> None:
+def test_a_silent_vehicle_means_waiting_with_zero_at_once_and_one_announcement() -> None:
     rig = Rig()
     rig.tracking()
     rig.clock.advance(PARAMS.vehicle_timeout_s + 0.1)
     rig.safety.drain_transitions()
-    for _ in range(50):  # a second of ticks while the vehicle stays silent
-        rig.clock.advance(0.02)
+    rig.pose()
+    assert rig.tick(Command(1.0, 0.0)) == STOP
+    assert rig.safety.state is State.WAITING
+    assert rig.safety.reason == "waiting for the vehicle's status: none for 3 s"
+    rig.safety.on_link("device absent")
+    for _ in range(50):  # silent for another second: no new transition per tick
         rig.pose()
-        rig.tick(Command(1.0, 0.0))
+        assert rig.tick(Command(1.0, 0.0)) == STOP
     changes = rig.safety.drain_transitions()
-    assert [(t.new, t.reason) for t in changes] == [
-        (State.IDLE, f"vehicle silent for more than {PARAMS.vehicle_timeout_s:g} s")]
+    assert [(c.new, c.reason) for c in changes] == [
+        (State.WAITING, "waiting for the vehicle's status: none for 3 s"),
+        (State.WAITING, "waiting for the vehicle's status: none for 3 s (link: device absent)")]
+    assert changes[0].severity is Severity.WARNING  # a vehicle that was heard is lost
+
+
+def test_the_vehicle_heard_again_after_waiting_tracks_from_rest() -> None:
+    rig = Rig()
+    rig.tracking()
+    rig.clock.advance(PARAMS.vehicle_timeout_s + 0.1)
+    rig.tick()
+    assert rig.safety.state is State.WAITING
+    rig.safety.drain_transitions()
+    rig.status()
+    rig.pose()
+    rig.tick(Command(0.1, 0.0))
+    assert rig.safety.state is State.TRACKING
+    [entered] = rig.safety.drain_transitions()
+    assert (entered.old, entered.resume) == (State.WAITING, False)
 
 
 def _drive_to_rest(rig: Rig) -> None:

@@ -144,7 +144,7 @@ def test_a_state_change_goes_out_at_once_as_statustext() -> None:
     telemetry = Telemetry([link], rate_hz=2.0)
     telemetry.publish(TRACKING, now=0.0)
     telemetry.publish(TRACKING, now=0.01)
-    stopping = dataclasses.replace(TRACKING, state="stopping", reason="stale pose")
+    stopping = dataclasses.replace(TRACKING, state="stopping", reason="stale pose", severity=4)
     telemetry.publish(stopping, now=0.02)  # inside the value period: only the text goes
     assert link.texts() == ["neurotrack: tracking", "neurotrack: stopping (stale pose)"]
     assert link.count("NAMED_VALUE_FLOAT") == len(NAMES)
