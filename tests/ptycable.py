@@ -1,7 +1,9 @@
 """A serial "cable" for tests: a pseudo-terminal pair behind a device path that can vanish.
 
-The daemon opens ``path`` (a symlink in a temporary folder, standing for
-``/dev/ttyACM0``); the test holds the other end (the pty master). Pulling the
+The daemon opens ``path`` (a symlink standing for ``/dev/ttyACM0``, in a temporary
+folder under ``/dev/shm``: link URLs accept serial devices under ``/dev/`` only, and
+``/dev/shm`` is the one place there any user may write); the test holds the other
+end (the pty master). Pulling the
 cable closes the master (the daemon's reads see end of file, as after a USB
 autopilot drops off the bus) and removes the path; plugging it in creates a new
 pty pair and points the path at it, as a re-enumerated device reappears.
@@ -16,10 +18,31 @@ import contextlib
 import os
 import pty
 import select
+import shutil
 import socket
+import tempfile
 import threading
 import tty
+from collections.abc import Iterator
 from pathlib import Path
+
+DEVICE_ROOT = Path("/dev/shm")
+
+
+@contextlib.contextmanager
+def cable_folder() -> Iterator[Path]:
+    """A fresh folder under /dev/shm for cable paths, removed afterwards."""
+    folder = Path(tempfile.mkdtemp(prefix="neurotrack-cable-", dir=DEVICE_ROOT))
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def can_make_cables() -> bool:
+    """True where the cable folder can be made (/dev/shm writable, ptys available)."""
+    return DEVICE_ROOT.is_dir() and os.access(DEVICE_ROOT, os.W_OK) and os.path.exists(
+        "/dev/ptmx")
 
 
 class PtyCable:

@@ -274,7 +274,7 @@ def test_telemetry_counts_items_as_ground_stations_do_and_forgets_a_lost_vehicle
         assert snap.command_speed_mps is not None
         assert snap.command_speed_mps > 0.3
         h.rover.send_heartbeats = False
-        await h.wait_for(lambda: h.daemon.state is State.IDLE, 10.0)
+        await h.wait_for(lambda: h.daemon.state is State.WAITING, 10.0)
         snap = h.daemon.snapshot(h.daemon.last_record)
         assert (snap.waypoint_index, snap.progress, snap.x_m, snap.mode) == (
             None, None, None, None)

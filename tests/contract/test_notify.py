@@ -127,7 +127,7 @@ async def test_the_daemon_says_ready_once_up_and_pings_only_while_ticking(
     finally:
         loop.remove_reader(sock.fileno())
     messages += _drain(sock)  # AF_UNIX datagrams are queued when sendto returns
-    assert messages[0].startswith("READY=1\nSTATUS=state=idle")
+    assert messages[0].startswith("READY=1\nSTATUS=state=waiting")
     assert messages[-1] == "STOPPING=1"
     assert "WATCHDOG=1" not in messages[messages.index("STOPPING=1"):], "a ping after stopping"
     pings, ticks = messages.count("WATCHDOG=1"), daemon.stats.ticks

@@ -12,7 +12,6 @@ import asyncio
 import os
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -20,9 +19,10 @@ from neurotrack.service.mavlink.link import MavlinkLink, MavlinkLinkError
 from neurotrack.service.mavlink.wire import SERIAL_RETRY_MAX_S, port_holder
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from tests.ptycable import PtyCable
+from tests.ptycable import PtyCable, cable_folder, can_make_cables
 
-pytestmark = pytest.mark.contract
+pytestmark = [pytest.mark.contract,
+              pytest.mark.skipif(not can_make_cables(), reason="needs /dev/shm and ptys")]
 
 
 async def until(condition: Callable[[], bool], timeout_s: float = 10.0) -> None:
@@ -38,10 +38,11 @@ def _autopilot_heartbeat() -> bytes:
 
 
 @pytest.fixture
-def cable(tmp_path: Path) -> Any:
-    made = PtyCable(tmp_path / "ttyACM0")
-    yield made
-    made.close()
+def cable() -> Any:
+    with cable_folder() as folder:
+        made = PtyCable(folder / "ttyACM0")
+        yield made
+        made.close()
 
 
 def _heard(link: MavlinkLink) -> Callable[[], bool]:
