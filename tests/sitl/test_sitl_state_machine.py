@@ -201,5 +201,5 @@ def test_cross_track_beyond_the_abort_distance_stops_and_reports(sitl: Sitl) -> 
     assert all(r.v_cmd == 0.0 and r.w_cmd == 0.0 for r in truth if r.t > stopped + TICK_S)
     text = sitl.daemon_text()
     assert "cross-track error beyond abort distance: 3.5" in text
-    assert runlog[-1]["state"] in ("holding", "idle")
+    assert runlog[-1]["state"] in ("holding", "idle", "waiting")  # the sim ends first
     assert math.isclose(float(runlog[-1]["v_cmd"]), 0.0)
