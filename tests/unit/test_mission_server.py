@@ -455,9 +455,12 @@ def test_any_message_sequence_keeps_memory_and_disk_in_step(tmp_path_factory: An
         assert switched in (0, 1)
         if switched:  # a switch is always acknowledged as accepted, in the same step
             assert mav.MAV_MISSION_ACCEPTED in acks(rig.link)
-        elif mav.MAV_MISSION_ACCEPTED in acks(rig.link):  # else only a repeated final ACK,
-            current = rig.server.current  # or a clear of what is empty already (no write)
-            assert kind == "item" or (kind == "clear" and (current is None or current.is_empty))
+        elif mav.MAV_MISSION_ACCEPTED in acks(rig.link):  # else only a repeated final ACK
+            # (for any re-sent last seq: the server repeats the ACK without re-reading it),
+            # or a clear of what is empty already (no write)
+            current = rig.server.current
+            assert kind in ("item", "bad_item") or (
+                kind == "clear" and (current is None or current.is_empty))
         assert rig.store.load() == rig.server.current
     for mission in rig.missions:
         assert [it.seq for it in mission.items] == list(range(len(mission.items)))
