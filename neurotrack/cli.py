@@ -8,6 +8,7 @@ cantools or the simulator.
 
     run, upload, mission, status           -> neurotrack.service.cli
     sim, simulate, paper, tune, demo, plot -> neurotrack.sim.cli
+    plot MISSION_FILE (a path preview)     -> neurotrack.service.cli
 
 Whatever the subcommand, Ctrl-C ends it with exit status 130 and one line, not a
 KeyboardInterrupt traceback, and a closed pipe (``neurotrack -h | head -2``) ends it
@@ -35,7 +36,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("neurotrack.sim.cli", "reproduce the paper's section 3 (figures + metrics)"),
     "tune": ("neurotrack.sim.cli", "sweep tracker gains for a rover's limits (batch simulator)"),
     "demo": ("neurotrack.sim.cli", "simulator + daemon + upload, end to end, in one command"),
-    "plot": ("neurotrack.sim.cli", "figures from a daemon run log or a simulator log"),
+    "plot": ("neurotrack.sim.cli",
+             "figures from a run or simulator log; a mission file's path, before driving"),
 }
 
 
@@ -93,9 +95,70 @@ def _dispatch(args: list[str]) -> int:
     if name not in COMMANDS:
         print(f"neurotrack: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
-    module = importlib.import_module(COMMANDS[name][0])
+    owner = COMMANDS[name][0]
+    if name == "plot":
+        kinds = {_plot_kind(arg) for arg in _positionals(args[1:])}
+        if kinds == {"mission"}:
+            owner = MISSION_PLOT
+        elif len(kinds) > 1:
+            print("neurotrack plot: give either logs or mission files, not both",
+                  file=sys.stderr)
+            return 2
+    module = importlib.import_module(owner)
     entry: Callable[[str, list[str]], int] = module.main
     return entry(name, args[1:])
+
+
+# ``plot`` draws a run or simulator log (the simulator's command) or previews the
+# path of a mission file (the daemon's, which owns the mission readers).
+MISSION_PLOT = "neurotrack.service.cli"
+_MISSION_SUFFIXES = (".waypoints", ".wpl", ".plan", ".yaml", ".yml")
+
+
+_WAYPOINT_COLUMNS = frozenset({"x", "y", "lat", "lon", "alt", "hold_s", "accept_radius_m"})
+
+
+def _waypoint_header(columns: set[str]) -> bool:
+    return columns <= _WAYPOINT_COLUMNS and ({"x", "y"} <= columns or {"lat", "lon"} <= columns)
+
+
+_VALUE_OPTIONS = frozenset({"-o", "--output", "--config", "--start", "--format"})
+
+
+def _positionals(args: list[str]) -> list[str]:
+    """The file arguments of ``plot`` (not options, not the values options take)."""
+    out: list[str] = []
+    skip = False
+    for arg in args:
+        if skip:
+            skip = False
+        elif arg in _VALUE_OPTIONS:
+            skip = True
+        elif not arg.startswith("-"):
+            out.append(arg)
+    return out
+
+
+def _plot_kind(arg: str) -> str:
+    """"mission" for a mission file, "log" for anything else (a log, an option's value).
+
+    A .csv is a waypoint file when its header has only waypoint columns (``x,y`` or
+    ``lat,lon``, and ``alt``, ``hold_s``, ``accept_radius_m``), else a log.
+    """
+    lower = arg.lower()
+    if lower.endswith(_MISSION_SUFFIXES):
+        return "mission"
+    if not lower.endswith(".csv"):
+        return "log"
+    try:
+        with open(arg, encoding="utf-8-sig") as handle:
+            for line in handle:
+                if line.strip() and not line.lstrip().startswith("#"):
+                    columns = {c.strip() for c in line.split(",")}
+                    return "mission" if _waypoint_header(columns) else "log"
+    except (OSError, UnicodeDecodeError):
+        pass
+    return "log"  # unreadable: the log plotter says why
 
 
 if __name__ == "__main__":

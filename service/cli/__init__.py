@@ -1,4 +1,5 @@
-"""The daemon package's command-line front ends: run, upload, mission, status.
+"""The daemon package's command-line front ends: run, upload, mission, status, and
+``plot`` for a mission file (the path preview; run logs are the simulator's plot).
 
 Each lives in its own module, imported only when its command runs, so that
 ``neurotrack status`` does not pay for the daemon's imports and vice versa.
@@ -14,6 +15,7 @@ _MODULES = {
     "upload": ".upload",
     "mission": ".upload",
     "status": ".status",
+    "plot": ".preview",  # plot MISSION_FILE (the dispatcher sends logs to the simulator's)
 }
 
 
