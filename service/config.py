@@ -28,6 +28,7 @@ from typing import Any, Union, get_args, get_origin, get_type_hints
 import yaml
 
 from neurotrack.link.canlayout import CanSignalNames
+from neurotrack.link.inputs import CONFIG_FILE_BYTES, InputError, clip, load_yaml, read_text_bounded
 from neurotrack.link.signing import SigningKeyError, read_signing_key
 from neurotrack.link.urls import LinkUrl, LinkUrlError, parse_link_url
 
@@ -208,25 +209,29 @@ def _convert(value: object, hint: Any) -> object:
     if hint is bool:
         if isinstance(value, bool):
             return value
-        raise ValueError(f"must be true or false, got {value!r} ({_type_name(value)})")
+        raise ValueError(f"must be true or false, got {clip(value)} ({_type_name(value)})")
     if hint is int:
         if isinstance(value, int) and not isinstance(value, bool):
             return value
-        raise ValueError(f"must be an integer, got {value!r} ({_type_name(value)})")
+        raise ValueError(f"must be an integer, got {clip(value)} ({_type_name(value)})")
     if hint is float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            if not math.isfinite(value):
-                raise ValueError(f"must be a finite number, got {value!r}")
-            return float(value)
-        raise ValueError(f"must be a number, got {value!r} ({_type_name(value)})")
+            try:
+                number = float(value)
+            except OverflowError:  # a 400-digit integer
+                number = math.inf
+            if not math.isfinite(number):
+                raise ValueError(f"must be a finite number, got {clip(value)}")
+            return number
+        raise ValueError(f"must be a number, got {clip(value)} ({_type_name(value)})")
     if hint is str:
         if isinstance(value, str):
             return value
-        raise ValueError(f"must be a string, got {value!r} ({_type_name(value)})")
+        raise ValueError(f"must be a string, got {clip(value)} ({_type_name(value)})")
     if hint is Path:
         if isinstance(value, str) and value:
             return Path(value).expanduser()
-        raise ValueError(f"must be a path string, got {value!r} ({_type_name(value)})")
+        raise ValueError(f"must be a path string, got {clip(value)} ({_type_name(value)})")
     raise TypeError(f"unsupported config type {hint}")  # a bug in this module
 
 
@@ -388,18 +393,19 @@ def _set_dotted(data: dict[str, Any], dotted: str, value: object) -> None:
 
 def _read_yaml(path: Path) -> dict[str, Any]:
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError.single("", f"config file not found: {path}", str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError.single("", f"cannot read config file: {exc}", str(path)) from None
-    try:
-        data = yaml.safe_load(text)
+        text = read_text_bounded(path, CONFIG_FILE_BYTES, "config file")
+        data = load_yaml(text, str(path))
+    except InputError as exc:
+        message = str(exc).removeprefix(f"{path}: ")
+        if not path.exists():
+            message = f"config file not found: {path}"
+        raise ConfigError.single("", message, str(path)) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         reason = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError.single("", f"YAML syntax error{where}: {reason}", str(path)) from None
+        raise ConfigError.single("", f"YAML syntax error{where}: {clip(reason)}",
+                                 str(path)) from None
     if data is None:
         return {}
     if not isinstance(data, dict):

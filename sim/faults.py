@@ -43,6 +43,14 @@ from typing import Any
 import yaml
 
 from neurotrack.link.ardupilot import SELECTABLE_MODES
+from neurotrack.link.inputs import (
+    SIM_FILE_BYTES,
+    InputError,
+    SafeLoader,
+    clip,
+    load_yaml,
+    read_text_bounded,
+)
 
 
 class FaultFileError(ValueError):
@@ -162,19 +170,21 @@ class FaultSchedule:
             FaultFileError: unreadable file, bad YAML, unknown fault or bad entry.
         """
         try:
-            text = Path(path).read_text()
-        except OSError as exc:
-            raise FaultFileError(f"{path}: cannot read fault file: {exc}") from exc
+            text = read_text_bounded(path, SIM_FILE_BYTES, "fault file")
+        except InputError as exc:
+            raise FaultFileError(str(exc)) from None
         return cls.parse(text, source=str(path))
 
     @classmethod
     def parse(cls, text: str, source: str = "<faults>") -> FaultSchedule:
         """Parse fault-file text; ``source`` names it in errors."""
         try:
-            root = yaml.compose(text)
-            data = yaml.safe_load(text)
+            data = load_yaml(text, source)  # depth and aliases checked first
+            root = yaml.compose(text, Loader=SafeLoader)
+        except InputError as exc:
+            raise FaultFileError(str(exc)) from None
         except yaml.YAMLError as exc:
-            raise FaultFileError(f"{source}: not valid YAML: {exc}") from exc
+            raise FaultFileError(f"{source}: not valid YAML: {clip(str(exc))}") from exc
         if data is None:
             return cls(())
         if not isinstance(data, dict) or set(data) != {"faults"}:

@@ -13,6 +13,7 @@ import math
 from pathlib import Path
 
 from neurotrack.frames import xy_ned_to_enu
+from neurotrack.link.inputs import MISSION_FILE_BYTES, InputError, read_text_bounded
 
 HEADER = "QGC WPL 110"
 FRAME_LOCAL_NED = 1
@@ -31,7 +32,10 @@ def read_local_waypoints(path: Path) -> list[tuple[float, float]]:
         MissionFileError: not a QGC WPL 110 file, a malformed line, or an item that
             is not a local-frame NAV_WAYPOINT.
     """
-    lines = path.read_text().splitlines()
+    try:
+        lines = read_text_bounded(path, MISSION_FILE_BYTES, "mission file").splitlines()
+    except InputError as exc:
+        raise MissionFileError(str(exc)) from None
     if not lines or lines[0].strip() != HEADER:
         raise MissionFileError(f"{path}: line 1: expected {HEADER!r}")
     points = [

@@ -43,6 +43,7 @@ import yaml
 
 from neurotrack.controllers import Tracker, make_tracker
 from neurotrack.geometry import Pose
+from neurotrack.link.inputs import SIM_FILE_BYTES, InputError, load_yaml, read_text_bounded
 from neurotrack.reference import CircleReference, LineReference, Reference
 from neurotrack.rover import RoverLimits, RoverParams
 from neurotrack.waypoints import PathLimits, WaypointPath
@@ -388,11 +389,10 @@ def load_scenarios(path: Path) -> list[Scenario]:
             each problem prefixed by the file and the scenario it is in.
     """
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from exc
-    try:
-        data = yaml.safe_load(text)
+        text = read_text_bounded(path, SIM_FILE_BYTES, "scenario file")
+        data = load_yaml(text, str(path))
+    except InputError as exc:
+        raise ScenarioError(str(exc)) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""

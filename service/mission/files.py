@@ -43,6 +43,13 @@ import yaml
 
 from neurotrack.frames import xy_enu_to_ned, xy_ned_to_enu
 from neurotrack.link.geodesy import latlon_to_enu
+from neurotrack.link.inputs import (
+    MISSION_FILE_BYTES,
+    InputError,
+    check_yaml,
+    clip,
+    read_text_bounded,
+)
 
 from .model import MissionItem, check_item
 from .plan_file import PlanFileError, parse_plan
@@ -150,10 +157,10 @@ def read_waypoint_file(path: Path, fmt: str | None = None) -> tuple[MissionItem,
 
 def read_mission_file(path: Path, fmt: str | None = None) -> WaypointFile:
     """:func:`read_waypoint_file`, keeping where each item came from."""
-    try:
-        text = path.read_text(encoding="utf-8-sig")  # files saved on Windows may carry a BOM
-    except (OSError, UnicodeDecodeError) as exc:
-        raise WaypointFileError(str(path), None, f"cannot read: {exc}") from exc
+    try:  # files saved on Windows may carry a BOM
+        text = read_text_bounded(path, MISSION_FILE_BYTES, "mission file", "utf-8-sig")
+    except InputError as exc:
+        raise WaypointFileError(str(path), None, str(exc).removeprefix(f"{path}: ")) from None
     return parse_file(text, fmt or detect_format(path, text), str(path))
 
 
@@ -249,7 +256,8 @@ def _wpl_item(fields: list[str], line: int, index: int, source: str) -> MissionI
             values[name] = int(raw) if name in _WPL_INTS else float(raw)
         except ValueError:
             kind = "an integer" if name in _WPL_INTS else "a number"
-            raise WaypointFileError(source, line, f"{name} must be {kind}, got {raw!r}") from None
+            raise WaypointFileError(source, line,
+                                    f"{name} must be {kind}, got {clip(raw)}") from None
     if values["seq"] != index:
         raise WaypointFileError(source, line, f"seq {values['seq']} where {index} was expected")
     if index == 0 and values["command"] == 0:
@@ -277,6 +285,15 @@ def _num(value: float) -> str:
 
 
 def _parse_yaml(text: str, source: str) -> tuple[list[MissionItem], list[int]]:
+    try:
+        check_yaml(text, source)  # depth, aliases, scalar length: before any object is built
+    except InputError as exc:
+        raise WaypointFileError(source, None, str(exc).removeprefix(f"{source}: ")) from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise WaypointFileError(source, mark.line + 1 if mark else None,
+                                f"bad YAML: {clip(problem)}") from None
     loader = yaml.SafeLoader(text)
     try:
         root = loader.get_single_node()
@@ -296,7 +313,11 @@ def _parse_yaml(text: str, source: str) -> tuple[list[MissionItem], list[int]]:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark else None
-        raise WaypointFileError(source, line, f"bad YAML: {exc}") from exc
+        raise WaypointFileError(source, line, f"bad YAML: {clip(str(exc))}") from exc
+    except WaypointFileError:
+        raise
+    except (ValueError, OverflowError) as exc:  # a value YAML itself cannot build (5000 digits)
+        raise WaypointFileError(source, None, f"bad value: {clip(str(exc))}") from None
     finally:
         loader.dispose()
     return _rows_to_items(rows, frame, home, source)
@@ -313,7 +334,7 @@ def _yaml_frame(loader: yaml.SafeLoader, top: dict[Any, Any], source: str) -> st
     value = loader.construct_object(node)
     if value not in ("local", "global"):
         raise WaypointFileError(source, _line(node), (
-            f"frame must be local or global, got {value!r}"))
+            f"frame must be local or global, got {clip(value)}"))
     return str(value)
 
 
@@ -334,7 +355,8 @@ def _yaml_row(loader: yaml.SafeLoader, node: Any, source: str) -> dict[str, Any]
             raise WaypointFileError(source, _line(node), f"want [x, y] or [lat, lon], got {value}")
         return {"_pair": value}
     if not isinstance(value, dict):
-        raise WaypointFileError(source, _line(node), f"a waypoint must be a mapping, got {value!r}")
+        raise WaypointFileError(source, _line(node),
+                                f"a waypoint must be a mapping, got {clip(value)}")
     return {str(k): v for k, v in value.items()}
 
 
@@ -424,9 +446,10 @@ def _number(value: Any, key: str, line: int | None, source: str) -> float:
             raise ValueError
         number = float(value)
     except (TypeError, ValueError):
-        raise WaypointFileError(source, line, f"{key} must be a number, got {value!r}") from None
+        raise WaypointFileError(source, line,
+                                f"{key} must be a number, got {clip(value)}") from None
     if not math.isfinite(number):
-        raise WaypointFileError(source, line, f"{key} must be finite, got {value!r}")
+        raise WaypointFileError(source, line, f"{key} must be finite, got {clip(value)}")
     return number
 
 
