@@ -26,6 +26,8 @@ import json
 import math
 from typing import Any
 
+from neurotrack.link.inputs import clip
+
 from .protocol import CMD_NAV_WAYPOINT, FRAME_GLOBAL, MissionItem
 
 __all__ = ["PlanFileError", "parse_plan"]
@@ -53,6 +55,8 @@ def parse_plan(text: str) -> tuple[list[MissionItem], list[int | str]]:
         root = json.loads(text)
     except json.JSONDecodeError as exc:
         raise PlanFileError(exc.lineno, f"bad JSON: {exc.msg}") from None
+    except (RecursionError, ValueError) as exc:  # nested past the stack, or 5000 digits
+        raise PlanFileError(None, f"bad JSON: {clip(str(exc))}") from None
     mission = _mission(root)
     home = _home(mission)
     items: list[MissionItem] = [home]

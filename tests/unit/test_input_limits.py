@@ -121,6 +121,12 @@ def test_hostile_yaml_mission_files_are_refused_with_a_message(text: str, match:
         parse_text(text, "yaml", "m.yaml")
 
 
+@pytest.mark.parametrize("text", ["[" * 100_000 + "]" * 100_000, '{"a": ' + "9" * 5000 + "}"])
+def test_hostile_json_plan_files_are_refused_with_a_message(text: str) -> None:
+    with pytest.raises(WaypointFileError, match="bad JSON"):
+        parse_text(text, "plan", "m.plan")
+
+
 def test_dev_zero_as_a_mission_file_is_refused_at_10_mb() -> None:
     with pytest.raises(WaypointFileError, match="larger than 10 MB"):
         read_waypoint_file(DEV_ZERO, "wpl")
