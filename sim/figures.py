@@ -11,11 +11,17 @@ Panels of :func:`tracking_figure` (one run):
 * B: the commanded v [m/s] and w [rad/s] over time;
 * C: the tracking errors e_D, e_L [m] and e_theta [rad] of eq 3;
 * D: the robot's orientation theta [rad]: in [0, 2 pi) when the run turns a full
-  circle, as the paper plots it, else unwrapped.
+  circle, as the paper plots it, else unwrapped; a run log (``heading="unwrapped"``)
+  is always unwrapped, so a heading near 0 rad is a line, not bars between 0 and 2 pi.
+
+Gaps in time (a run log's idle periods, rows that are missing: any step more than
+``GAP_FACTOR`` times the usual one) break every line instead of joining its ends
+with a straight segment that was never driven.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,6 +34,7 @@ from neurotrack.rover import RoverLimits
 from neurotrack.tuning import Scores, pareto_front
 
 INSTALL_HINT = "install the 'plot' extra: pip install neurotrack[plot]"
+GAP_FACTOR = 5.0  # a time step this many times the median one is a gap in the data
 
 
 class FiguresUnavailableError(RuntimeError):
@@ -68,7 +75,7 @@ def _panel_reference(ax: Any, run: Trajectory) -> None:
     xy = run.desired[:, :2].copy()
     # Break the line where the desired point jumps (a step, not a path segment).
     step = np.hypot(*np.diff(xy, axis=0).T)
-    usual = float(np.median(step)) if step.size else 0.0
+    usual = float(np.nanmedian(step)) if np.isfinite(step).any() else 0.0
     jumps = np.flatnonzero(step > 10.0 * usual + 1e-6)
     xy = np.insert(xy, jumps + 1, np.nan, axis=0)
     ax.plot(xy[:, 0], xy[:, 1], "-", color="0.2", lw=1.2, label="desired")
@@ -86,8 +93,51 @@ def _time_panel(ax: Any, letter: str, ylabel: str) -> None:
     ax.set_title(letter, loc="left", fontweight="bold")
 
 
-def tracking_figure(run: Trajectory, title: str, path: Path) -> Path:
-    """Write the four-panel figure of one run to ``path`` (PNG); returns the path."""
+def gap_rows(t: np.ndarray) -> np.ndarray:
+    """Indices k where the step t[k] -> t[k + 1] is a gap (see the module docstring)."""
+    dt = np.diff(t)
+    if dt.size == 0:
+        return np.empty(0, dtype=int)
+    usual = float(np.median(dt))
+    return np.flatnonzero(dt > max(GAP_FACTOR * usual, 1e-12))
+
+
+def _break(gaps: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values`` with a NaN row after each gap: matplotlib ends the line there."""
+    return np.insert(np.asarray(values, dtype=float), gaps + 1, np.nan, axis=0)
+
+
+def _broken(run: Trajectory) -> Trajectory:
+    """The run with a NaN row at each gap in its time (for drawing only)."""
+    gaps = gap_rows(run.t)
+    if gaps.size == 0:
+        return run
+    return dataclasses.replace(
+        run, t=_break(gaps, run.t), pose=_break(gaps, run.pose),
+        velocity=_break(gaps, run.velocity), desired=_break(gaps, run.desired),
+        command=_break(gaps, run.command), error=_break(gaps, run.error),
+        cross_track_m=_break(gaps, run.cross_track_m))
+
+
+def tracking_figure(run: Trajectory, title: str, path: Path, heading: str = "paper") -> Path:
+    """Write the four-panel figure of one run to ``path`` (PNG); returns the path.
+
+    ``heading``: "paper" draws panel D in [0, 2 pi) over full turns, as the paper does;
+    "unwrapped" always draws it continuous (a run log).
+    """
+    return _save(tracking_plot(run, title, heading), path)
+
+
+def tracking_plot(run: Trajectory, title: str, heading: str = "paper") -> Any:
+    """The figure of :func:`tracking_figure`, as a matplotlib Figure (A, B, C, D axes)."""
+    if heading not in ("paper", "unwrapped"):
+        raise ValueError(f"heading must be 'paper' or 'unwrapped', got {heading!r}")
+    sawtooth = heading == "paper" and (
+        _spans_a_turn(run.pose[:, 2]) or _spans_a_turn(run.desired[:, 2]))
+    gaps = gap_rows(run.t)  # headings are unwrapped whole, then broken like the rest
+    theta_robot = _break(gaps, _orientation(run.pose[:, 2], sawtooth))
+    theta_desired = _break(gaps, _orientation(run.desired[:, 2], sawtooth))
+    run = _broken(run)
     fig = _figure(10.0, 7.5)
     axes = fig.subplots(2, 2)
     ax_a, ax_b, ax_c, ax_d = axes[0, 0], axes[0, 1], axes[1, 0], axes[1, 1]
@@ -105,14 +155,12 @@ def tracking_figure(run: Trajectory, title: str, path: Path) -> Path:
         ax_c.plot(run.t, run.error[:, col], style, label=label)
     _time_panel(ax_c, "C", "tracking error")
     ax_c.legend(loc="best", fontsize=8)
-    sawtooth = _spans_a_turn(run.pose[:, 2]) or _spans_a_turn(run.desired[:, 2])
-    ax_d.plot(run.t, _orientation(run.pose[:, 2], sawtooth), label="robot theta")
-    ax_d.plot(run.t, _orientation(run.desired[:, 2], sawtooth), ":", color="0.4",
-              label="desired theta")
+    ax_d.plot(run.t, theta_robot, label="robot theta")
+    ax_d.plot(run.t, theta_desired, ":", color="0.4", label="desired theta")
     _time_panel(ax_d, "D", "orientation [rad]" + (", in [0, 2 pi)" if sawtooth else ""))
     ax_d.legend(loc="best", fontsize=8)
     fig.suptitle(title)
-    return _save(fig, path)
+    return fig
 
 
 def comparison_figure(

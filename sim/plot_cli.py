@@ -189,7 +189,8 @@ def plot_log(path: Path, out: Path) -> str:
         raise LogFormatError(f"{path}: {log.description} has a header but no rows")
     if log.kind == "runlog":
         try:
-            tracking_figure(runlog_trajectory(log), f"daemon run log: {path.name}", out)
+            tracking_figure(runlog_trajectory(log), f"daemon run log: {path.name}", out,
+                            heading="unwrapped")
         except FiguresUnavailableError as exc:
             raise PlotUnavailableError(str(exc)) from exc
     else:

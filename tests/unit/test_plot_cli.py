@@ -200,3 +200,69 @@ def test_read_log_error_is_a_value_error_naming_the_line(tmp_path: Path) -> None
     bad.write_text(",".join(RUNLOG_COLUMNS) + "\n" + ",".join(["x"] * len(RUNLOG_COLUMNS)) + "\n")
     with pytest.raises(LogFormatError, match=r"line 2: column 't': 'x' is not a number"):
         read_log(bad)
+
+
+def _write_square_run(path: Path, idle_s: float = 2.0) -> Path:
+    """A counter-clockwise lap (heading 0 -> 2 pi, crossing 0 with noise at both ends),
+    with an idle stretch (no pose, no reference) and then rows missing altogether."""
+    lines = [",".join(RUNLOG_COLUMNS)]
+    rng = np.random.default_rng(1)
+    t = 0.0
+    for i in range(800):
+        t += 0.02
+        if 300 <= i < 300 + int(idle_s / 0.02):  # an idle period: empty fields
+            lines.append(",".join([f"{t:.3f}", "idle"] + [""] * (len(RUNLOG_COLUMNS) - 5)
+                                  + ["0", "0", "0.0001"]))
+            continue
+        if 650 <= i < 700:  # rows that never made it into the log (1 s)
+            continue
+        heading = 2 * math.pi * i / 799 + rng.normal(0.0, 0.02)
+        theta = math.remainder(heading, 2 * math.pi)  # as the daemon logs it: (-pi, pi]
+        x, y = math.cos(heading - math.pi / 2), 1 + math.sin(heading - math.pi / 2)
+        lines.append(",".join([
+            f"{t:.3f}", "tracking", f"{x:.4f}", f"{y:.4f}", f"{theta:.4f}", "0.01",
+            f"{x:.4f}", f"{y:.4f}", f"{theta:.4f}", "0.5", "0.5", "0.0", "0.0", "0.0", "0.0",
+            "0.5", "0.5", "0.0002", "0.0001"]))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _segments(values: np.ndarray) -> list[np.ndarray]:
+    """The runs of finite values between NaN breaks."""
+    breaks = np.flatnonzero(np.isnan(values))
+    return [seg for seg in np.split(values, breaks) if np.isfinite(seg).any()]
+
+
+def test_run_log_heading_is_unwrapped_and_lines_break_at_idle_and_missing_rows(
+        tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    from neurotrack.sim.figures import tracking_plot
+    from neurotrack.sim.plot_cli import runlog_trajectory
+
+    run = runlog_trajectory(read_log(_write_square_run(tmp_path / "run.csv")))
+    fig = tracking_plot(run, "run", heading="unwrapped")
+    ax_a, ax_b, _, ax_d = fig.axes[:4]
+    theta = np.asarray(ax_d.lines[0].get_ydata(), dtype=float)
+    finite = theta[np.isfinite(theta)]
+    assert np.ptp(finite) > 6.0  # the whole lap is there ...
+    for seg in _segments(theta):  # ... drawn as lines with no 2 pi jumps (no bars)
+        line = seg[np.isfinite(seg)]
+        assert np.max(np.abs(np.diff(line))) < 0.2
+    assert len(_segments(theta)) == 3  # broken at the idle period and at the missing rows
+    v_line = np.asarray(ax_b.lines[0].get_ydata(), dtype=float)
+    assert len(_segments(v_line)) == 3
+    robot_x = np.asarray(ax_a.lines[2].get_xdata(), dtype=float)  # [0], [1]: the reference
+    assert len(_segments(robot_x)) == 3
+
+
+def test_paper_runs_keep_the_paper_heading_and_have_no_breaks(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    from neurotrack.sim.figures import gap_rows, tracking_plot
+    from neurotrack.sim.plot_cli import runlog_trajectory
+
+    run = runlog_trajectory(read_log(_write_square_run(tmp_path / "run.csv", idle_s=0.0)))
+    assert gap_rows(run.t).size == 1  # only the missing rows
+    theta = np.asarray(tracking_plot(run, "run").axes[3].lines[0].get_ydata(), dtype=float)
+    finite = theta[np.isfinite(theta)]
+    assert finite.min() >= 0.0
+    assert finite.max() < 2 * math.pi  # the paper's [0, 2 pi) over a full turn
