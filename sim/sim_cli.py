@@ -108,7 +108,8 @@ def build_parser() -> argparse.ArgumentParser:
     link.add_argument("--can-channel", metavar="C", help="python-can channel (e.g. vcan0)")
     link.add_argument("--dbc", type=Path, default=DEFAULT_DBC_PATH, metavar="F",
                       help="CAN frame layout (default deploy/rover.dbc)")
-    link.add_argument("--can-pose-hz", type=_positive, default=50.0, metavar="HZ")
+    link.add_argument("--can-pose-hz", type=_positive, default=50.0, metavar="HZ",
+                      help="CAN pose frame rate [Hz] (default 50)")
     link.add_argument("--signing-key", type=Path, metavar="FILE",
                       help="MAVLink 2 signing key: 64 hex characters or 32 raw bytes")
     link.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1)")
@@ -117,25 +118,35 @@ def build_parser() -> argparse.ArgumentParser:
                        help="initial ENU pose [m, m, rad] (default 0,0,0)")
     world.add_argument("--home", type=_home, default=(-35.363262, 149.165237), metavar="LAT,LON",
                        help="home / EKF origin [deg] (default ArduPilot SITL's CMAC)")
-    world.add_argument("--physics-hz", type=_positive, default=200.0, metavar="HZ")
+    world.add_argument("--physics-hz", type=_positive, default=200.0, metavar="HZ",
+                       help="plant integration rate [Hz]; one --log row per step (default 200)")
     world.add_argument("--lag-k", type=_lag, default=10.0, metavar="K",
                        help="actuator lag bandwidth [1/s], or 'none' for ideal (default 10)")
-    world.add_argument("--max-speed", type=_positive, default=2.0, metavar="M/S")
-    world.add_argument("--max-accel", type=_positive, default=2.0, metavar="M/S2")
-    world.add_argument("--max-yaw-rate", type=_positive, default=2.0, metavar="RAD/S")
-    world.add_argument("--max-yaw-accel", type=_positive, default=6.0, metavar="RAD/S2")
+    world.add_argument("--max-speed", type=_positive, default=2.0, metavar="M/S",
+                       help="the rover's top speed [m/s] (default 2)")
+    world.add_argument("--max-accel", type=_positive, default=2.0, metavar="M/S2",
+                       help="the rover's largest acceleration [m/s^2] (default 2)")
+    world.add_argument("--max-yaw-rate", type=_positive, default=2.0, metavar="RAD/S",
+                       help="the rover's largest turn rate [rad/s] (default 2)")
+    world.add_argument("--max-yaw-accel", type=_positive, default=6.0, metavar="RAD/S2",
+                       help="the rover's largest turn-rate change [rad/s^2] (default 6)")
     world.add_argument("--slip", type=_positive, default=1.0, metavar="F",
                        help="body speed / wheel speed in (0, 1] (default 1)")
     sensor = p.add_argument_group("sensor")
     sensor.add_argument("--noise", type=_noise, default=(0.0, 0.0), metavar="POS_M,HEAD_RAD",
                         help="pose noise sigmas (default 0,0)")
-    sensor.add_argument("--heading-bias", type=float, default=0.0, metavar="RAD")
-    sensor.add_argument("--latency", type=_non_negative, default=0.0, metavar="S")
+    sensor.add_argument("--heading-bias", type=float, default=0.0, metavar="RAD",
+                        help="constant error added to the reported heading [rad] (default 0)")
+    sensor.add_argument("--latency", type=_non_negative, default=0.0, metavar="S",
+                        help="delay of every pose message [s] (default 0)")
     sensor.add_argument("--loss", type=_non_negative, default=0.0, metavar="P",
                         help="per-message loss probability in [0, 1]")
-    sensor.add_argument("--seed", type=int, default=0)
+    sensor.add_argument("--seed", type=int, default=0,
+                        help="random seed for --noise and --loss, so a run repeats (default 0)")
     ap = p.add_argument_group("autopilot")
-    ap.add_argument("--boot-mode", type=_mode, default="MANUAL", metavar="MODE")
+    ap.add_argument("--boot-mode", type=_mode, default="MANUAL", metavar="MODE",
+                    help="the mode the vehicle boots in, as ArduPilot Rover names it "
+                    "(default MANUAL)")
     ap.add_argument("--arm-delay", type=_non_negative, default=0.0, metavar="S",
                     help="refuse to arm this long after boot (EKF start-up; default 0)")
     ap.add_argument("--origin-delay", type=_non_negative, default=0.0, metavar="S",

@@ -54,7 +54,9 @@ def _parser(command: str) -> argparse.ArgumentParser:
                         help="set GUIDED and arm when a mission is loaded (default: off)")
     parser.add_argument("--speedup", type=float, metavar="N",
                         help="accelerated clock for SITL (loopback/virtual links only)")
-    parser.add_argument("--log-level", choices=("debug", "info", "warning", "error"))
+    parser.add_argument("--log-level", choices=("debug", "info", "warning", "error"),
+                        help="how much goes to stderr (the journal under systemd); default: "
+                        "the config's storage.log_level, info")
     return parser
 
 

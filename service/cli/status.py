@@ -284,7 +284,7 @@ def render(view: dict[str, Any], source: tuple[int, int], url: str) -> str:
 # ---------------------------------------------------------------------- the command
 
 
-def _parse_args(command: str, argv: list[str]) -> argparse.Namespace:
+def _parser(command: str) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=f"neurotrack {command}",
         description="Show what the daemon and its vehicle are doing: state and reason, mode, "
@@ -299,6 +299,11 @@ def _parse_args(command: str, argv: list[str]) -> argparse.Namespace:
                         help="print one JSON object per update instead of the table")
     add_link_arguments(parser, timeout_s=5.0,
                        timeout_help="give up when nothing is heard from the daemon this long [s]")
+    return parser
+
+
+def _parse_args(command: str, argv: list[str]) -> argparse.Namespace:
+    parser = _parser(command)
     args = parser.parse_args(argv)
     if args.count is not None and args.count < 1:
         parser.error(f"--count must be >= 1, got {args.count}")

@@ -108,7 +108,9 @@ def _mission_parser() -> argparse.ArgumentParser:
     _common(down)
     _common(sub.add_parser("clear", help="clear the mission"))
     current = sub.add_parser("set-current", help="start the mission from item SEQ")
-    current.add_argument("seq", type=_item_seq)
+    current.add_argument("seq", type=_item_seq, metavar="SEQ",
+                         help="the item to start from, counted as ground stations count "
+                              "(an ArduPilot home item is 0)")
     _common(current)
     return parser
 
