@@ -299,8 +299,8 @@ def _parse_yaml(text: str, source: str) -> tuple[list[MissionItem], list[int]]:
         root = loader.get_single_node()
         if not isinstance(root, yaml.MappingNode):
             raise WaypointFileError(source, _line(root), "want a mapping with frame and waypoints")
-        top = {loader.construct_object(k): (k, v) for k, v in root.value}
-        unknown = sorted(set(map(str, top)) - {"frame", "home", "waypoints"})
+        top = _named_keys(loader, root, source)
+        unknown = sorted(set(top) - {"frame", "home", "waypoints"})
         if unknown:
             raise WaypointFileError(source, _line(top[unknown[0]][0]), (
                 f"unknown key {unknown[0]!r} (frame, home, waypoints)"))
@@ -321,6 +321,18 @@ def _parse_yaml(text: str, source: str) -> tuple[list[MissionItem], list[int]]:
     finally:
         loader.dispose()
     return _rows_to_items(rows, frame, home, source)
+
+
+def _named_keys(loader: yaml.SafeLoader, node: yaml.MappingNode, source: str
+                ) -> dict[str, tuple[Any, Any]]:
+    """A mapping's entries by key; every key must be a name (a string)."""
+    out: dict[str, tuple[Any, Any]] = {}
+    for k, v in node.value:
+        key = loader.construct_object(k) if isinstance(k, yaml.ScalarNode) else None
+        if not isinstance(key, str):
+            raise WaypointFileError(source, _line(k), f"a key must be a name, got {clip(key)}")
+        out[key] = (k, v)
+    return out
 
 
 def _line(node: Any) -> int | None:
@@ -352,7 +364,8 @@ def _yaml_row(loader: yaml.SafeLoader, node: Any, source: str) -> dict[str, Any]
     value = loader.construct_object(node, deep=True)
     if isinstance(value, list):
         if len(value) not in (2, 3):
-            raise WaypointFileError(source, _line(node), f"want [x, y] or [lat, lon], got {value}")
+            raise WaypointFileError(source, _line(node),
+                                    f"want [x, y] or [lat, lon], got {clip(value)}")
         return {"_pair": value}
     if not isinstance(value, dict):
         raise WaypointFileError(source, _line(node),
@@ -445,6 +458,8 @@ def _number(value: Any, key: str, line: int | None, source: str) -> float:
         if isinstance(value, bool):
             raise ValueError
         number = float(value)
+    except OverflowError:  # an integer beyond any float
+        number = math.inf
     except (TypeError, ValueError):
         raise WaypointFileError(source, line,
                                 f"{key} must be a number, got {clip(value)}") from None

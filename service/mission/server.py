@@ -311,6 +311,9 @@ class MissionServer:
         self._checking = None  # the uploader restarts: the mission being checked is not wanted
         if count == 0:
             self._upload = None
+            if self._is_empty():  # cleared already: acknowledged without a store write
+                self._finish(link, peer, 0, RESULT_ACCEPTED, now, None)
+                return
             self._replace(link, peer, EMPTY_MISSION, count, now)
             return
         # A repeated COUNT from the uploader (our first request was lost) restarts it.
@@ -425,6 +428,10 @@ class MissionServer:
         up.last_request_s = now
         up.deadline_s = now + self._timeouts.item_s
 
+    def _is_empty(self) -> bool:
+        return ((self._current is None or self._current.is_empty)
+                and self._pending_current is None)
+
     def _busy_for(self, peer: Peer, link: ReplyLink) -> bool:
         """An upload runs (or is being checked) for another sender: other ids, or the
         same ids from another address."""
@@ -476,7 +483,7 @@ class MissionServer:
             return
         self._upload = None
         self._checking = None
-        if (self._current is None or self._current.is_empty) and self._pending_current is None:
+        if self._is_empty():
             self._ack(link, peer, RESULT_ACCEPTED)  # cleared already: nothing to store again
             return
         self._replace(link, peer, EMPTY_MISSION, 0, self._clock())

@@ -457,10 +457,10 @@ def test_any_message_sequence_keeps_memory_and_disk_in_step(tmp_path_factory: An
             assert mav.MAV_MISSION_ACCEPTED in acks(rig.link)
         elif mav.MAV_MISSION_ACCEPTED in acks(rig.link):  # else only a repeated final ACK
             # (for any re-sent last seq: the server repeats the ACK without re-reading it),
-            # or a clear of what is empty already (no write)
+            # or a clear (or COUNT 0) of what is empty already (no write)
             current = rig.server.current
             assert kind in ("item", "bad_item") or (
-                kind == "clear" and (current is None or current.is_empty))
+                kind in ("clear", "count") and (current is None or current.is_empty))
         assert rig.store.load() == rig.server.current
     for mission in rig.missions:
         assert [it.seq for it in mission.items] == list(range(len(mission.items)))
