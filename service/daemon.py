@@ -193,13 +193,15 @@ class Daemon:
                 on_mission=self._on_mission, clock=MISSION_CLOCK,
                 system_id=self.config.link.system_id,
                 component_id=self.config.link.component_id,
-                check=partial(path_problem, limits=path_limits_of(self.config)),
+                check=partial(path_problem, limits=path_limits_of(self.config),
+                              max_speed_mps=self.config.limits.max_speed_mps),
                 executor=self._checker)
         except MissionStoreError as exc:
             raise InitializationError(f"stored mission is unusable: {exc}") from exc
         current = server.current
         if current is not None and not current.is_empty:
-            self.control.set_mission(current.waypoints_enu, current.start_index)
+            self.control.set_mission(current.waypoints_enu, current.start_index,
+                                     current.waypoint_options)
             self._mission_seqs = current.waypoint_seqs
             _log.info("event=mission_reloaded waypoints=%d start=%d path=%s",
                       len(current.waypoints_enu), current.start_index,
@@ -367,7 +369,8 @@ class Daemon:
 
     def _on_mission(self, mission: Mission) -> None:
         waypoints = () if mission.is_empty else mission.waypoints_enu
-        self.control.set_mission(waypoints, mission.start_index)
+        self.control.set_mission(waypoints, mission.start_index,
+                                 () if mission.is_empty else mission.waypoint_options)
         self._mission_seqs = () if mission.is_empty else mission.waypoint_seqs
         _log.info("event=mission_loaded waypoints=%d start=%d state=%s", len(waypoints),
                   mission.start_index, self.control.state.name.lower())

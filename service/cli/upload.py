@@ -137,7 +137,7 @@ def _upload(args: argparse.Namespace) -> int:
     if mismatch is not None:
         print(f"uploaded, but the download differs: {mismatch}", file=sys.stderr)
         return EXIT_PROTOCOL
-    driven = sum(not it.is_home for it in items)
+    driven = sum(it.is_waypoint for it in items)
     home = " + home" if any(it.is_home for it in items) else ""
     print(f"uploaded {args.file}: {_count(driven, 'waypoint')}{home} "
           f"({_count(len(items), 'item')}) to {args.to} in {elapsed:.2f} s, verified by "

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 from neurotrack.geometry import DesiredState, Pose
 from neurotrack.governor import ReferenceGovernor
-from neurotrack.waypoints import PathLimits, WaypointPath
+from neurotrack.waypoints import PathLimits, WaypointOptions, WaypointPath
 
 _log = logging.getLogger(__name__)
 START_OFFSET_M = 0.1  # a path built off the tick is used if the rover is this close to its start
@@ -51,6 +51,8 @@ class PathRequest:
         start_heading_rad: path heading at its start (the rover's) [rad].
         start_pose: the rover's pose the request was made from.
         first_wp: mission index of the path's second point.
+        options: per point, what it asks beyond its position (holds, acceptance
+            radii, leg speeds); the rover's start point asks nothing.
     """
 
     generation: int
@@ -60,11 +62,12 @@ class PathRequest:
     start_heading_rad: float
     start_pose: Pose
     first_wp: int
+    options: tuple[WaypointOptions, ...] | None = None
 
     def build(self) -> WaypointPath:
         """Build the path (pure computation; raises ValueError for an undrivable one)."""
         return WaypointPath.build(self.points, self.limits, self.start_speed_mps,
-                                  self.start_heading_rad)
+                                  self.start_heading_rad, options=self.options)
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +115,7 @@ class MissionReference:
         self.max_lead_m = max_lead_m
         self.defer_builds = defer_builds
         self.waypoints: tuple[tuple[float, float], ...] = ()
+        self.options: tuple[WaypointOptions, ...] | None = None  # one per waypoint
         self._mission = 0  # bumped by every set_mission
         self._start = 0  # mission index of the first waypoint still ahead, without a path
         self._active: _ActivePath | None = None
@@ -156,7 +160,8 @@ class MissionReference:
     # ----------------------------------------------------------------- events
 
     def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int,
-                    keep_driving: bool) -> bool:
+                    keep_driving: bool,
+                    options: Sequence[WaypointOptions] | None = None) -> bool:
         """Load a mission (empty = cleared); returns True if it has a waypoint to drive to.
 
         Args:
@@ -164,8 +169,16 @@ class MissionReference:
             start_index: the first one to drive to.
             keep_driving: the rover is tracking: keep driving the current path until the
                 new one is ready (:meth:`take_over`), for a takeover without a jump.
+            options: one per waypoint (holds, acceptance radii, leg speeds); None: none.
+
+        Raises:
+            ValueError: ``options`` does not match the waypoints one for one.
         """
+        if options is not None and len(options) != len(waypoints_enu):
+            raise ValueError(f"{len(options)} waypoint options for {len(waypoints_enu)} "
+                             "waypoints")
         self._mission += 1
+        self.options = None if options is None else tuple(options)
         self.waypoints = tuple((float(x), float(y)) for x, y in waypoints_enu)
         self._start = min(max(start_index, 0), len(self.waypoints))
         has = self._start < len(self.waypoints)
@@ -290,8 +303,12 @@ class MissionReference:
                 points: Sequence[tuple[float, float]], first_wp: int) -> ValueError | None:
         """Build the path from ``pose`` through ``points`` now, or file the request."""
         self._generation += 1
+        options = None
+        if self.options is not None:
+            ahead = self.options[first_wp : first_wp + len(points)]
+            options = (WaypointOptions(), *ahead)
         request = PathRequest(self._generation, ((pose.x, pose.y), *points), self.path_limits,
-                              start_speed_mps, pose.theta, pose, first_wp)
+                              start_speed_mps, pose.theta, pose, first_wp, options)
         self.path_builds += 1
         if self.defer_builds:
             self._awaited, self._claimed = request, False

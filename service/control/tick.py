@@ -26,7 +26,7 @@ from typing import Protocol
 
 from neurotrack.controllers import Tracker
 from neurotrack.geometry import Command, DesiredState, Pose, TrackingError, tracking_error
-from neurotrack.waypoints import WaypointPath
+from neurotrack.waypoints import WaypointOptions, WaypointPath
 
 from ..transports.base import PoseSample, VehicleStatus
 from .limits import CommandLimiter
@@ -100,8 +100,8 @@ class ControlSurface(Protocol):
 
     def on_link(self, problem: str | None) -> None: ...
 
-    def set_mission(self, waypoints_enu: Sequence[tuple[float, float]],
-                    start_index: int) -> None: ...
+    def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int,
+                    options: Sequence[WaypointOptions] | None = None) -> None: ...
 
     def engage_reason(self, now: float) -> str | None: ...
 
@@ -186,10 +186,15 @@ class ControlLoop:
         """The link's last error changed ("connection refused"; None: the link is up)."""
         self.safety.on_link(problem)
 
-    def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int) -> None:
-        """Load a mission (empty = cleared); a running one is taken over without a jump."""
+    def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int,
+                    options: Sequence[WaypointOptions] | None = None) -> None:
+        """Load a mission (empty = cleared); a running one is taken over without a jump.
+
+        ``options``: one per waypoint (holds, acceptance radii, leg speeds).
+        """
         tracking = self.safety.state is State.TRACKING
-        self.safety.on_mission(self.reference.set_mission(waypoints_enu, start_index, tracking))
+        self.safety.on_mission(self.reference.set_mission(waypoints_enu, start_index, tracking,
+                                                          options))
 
     def engage_reason(self, now: float) -> str | None:
         """Why the vehicle should be engaged: a mission is loaded and it is not (else None)."""

@@ -186,7 +186,7 @@ def _validate(items: Sequence[MissionItem], lines: Sequence[Where], source: str)
         if problem is not None:  # the line says where; "item N" would count the added home
             reason = problem.reason.removeprefix(f"item {item.seq}: ")
             raise WaypointFileError(source, line or None, reason)
-    if not any(not it.is_home for it in items):
+    if not any(it.is_waypoint for it in items):
         raise WaypointFileError(source, None, "empty mission: no waypoint to drive")
     if len(items) > MAX_ITEMS:
         raise WaypointFileError(source, None, f"{len(items)} items; at most {MAX_ITEMS}")
@@ -200,7 +200,7 @@ def _check_distance_from_home(items: Sequence[MissionItem], lines: Sequence[Wher
     if home is None:
         return
     for item, line in zip(items[1:], lines[1:], strict=True):
-        if not item.is_global:
+        if not (item.is_global and item.is_waypoint):
             continue
         east, north = latlon_to_enu(item.x, item.y, home.x, home.y)
         distance_m = math.hypot(east, north)

@@ -6,7 +6,17 @@ metres at upload time (local MAV_FRAME_LOCAL_NED items through
 ``neurotrack.frames``, global ones through ``neurotrack.link.geodesy``, ArduPilot's
 own conversion, around the autopilot's GPS_GLOBAL_ORIGIN, so a waypoint is where the
 autopilot's local frame puts it). An ArduPilot-style home item (seq 0, global
-frame, NAV_WAYPOINT) is kept but never driven, and needs no origin.
+frame, NAV_WAYPOINT) is kept but never driven, and needs no origin; ArduPilot
+always reports its home as such an item 0, so a mission downloaded from it never
+drives to home.
+
+What each waypoint asks beyond its position (:attr:`Mission.waypoint_options`):
+NAV_WAYPOINT param1 is a hold time [s] (the path stops there, waits, goes on) and
+param2 an acceptance radius [m] (0: the configured one); a MAV_CMD_DO_CHANGE_SPEED
+item sets the cruise speed (param2 [m/s]; -1 no change, -2 back to the configured
+speed) of every leg after it, from the leg to the next waypoint on, as ArduPilot
+runs a DO command once the waypoint before it is reached. Any other command is
+refused with MAV_MISSION_UNSUPPORTED, naming it.
 
 The checks an item must pass (:func:`check_item`) live here too, shared by the
 server, the store and the waypoint file readers, so a file that reads cleanly is
@@ -27,13 +37,18 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from neurotrack.frames import xy_ned_to_enu
 from neurotrack.link.geodesy import latlon_to_enu
+from neurotrack.waypoints import WaypointOptions
 
 from ..transports.base import GlobalOrigin
 from .protocol import (
+    CMD_DO_CHANGE_SPEED,
     CMD_NAV_WAYPOINT,
+    COMMAND_FRAMES,
     FRAME_LOCAL_NED,
     MAX_RANGE_M,
     RESULT_DENIED,
+    RESULT_INVALID_PARAM1,
+    RESULT_INVALID_PARAM2,
     RESULT_INVALID_PARAM5_X,
     RESULT_INVALID_PARAM6_Y,
     RESULT_INVALID_PARAM7,
@@ -43,6 +58,7 @@ from .protocol import (
     SUPPORTED_COMMANDS,
     SUPPORTED_FRAMES,
     MissionItem,
+    command_name,
 )
 
 __all__ = [
@@ -55,6 +71,7 @@ __all__ = [
     "check_item",
     "check_item_kind",
     "check_item_values",
+    "mission_options",
     "origin_moved_m",
     "reconvert",
 ]
@@ -71,15 +88,23 @@ class ItemProblem:
     reason: str
 
 
+#: DO_CHANGE_SPEED param2 values that are not a speed (MAVLink: -1 no change,
+#: -2 back to the vehicle's default).
+SPEED_NO_CHANGE = -1.0
+SPEED_DEFAULT = -2.0
+
+
 def check_item_kind(item: MissionItem) -> ItemProblem | None:
-    """Frame and command checks, possible as soon as an item arrives."""
+    """Frame, command and parameter checks, possible as soon as an item arrives."""
     if item.command not in SUPPORTED_COMMANDS:
         return ItemProblem(
             RESULT_UNSUPPORTED,
-            f"item {item.seq}: command {item.command} is not supported "
-            f"(only {CMD_NAV_WAYPOINT}, MAV_CMD_NAV_WAYPOINT)",
+            f"item {item.seq}: {command_name(item.command)} ({item.command}) is not "
+            f"supported (only MAV_CMD_NAV_WAYPOINT ({CMD_NAV_WAYPOINT}) and "
+            f"MAV_CMD_DO_CHANGE_SPEED ({CMD_DO_CHANGE_SPEED}))",
         )
-    if item.frame not in SUPPORTED_FRAMES:
+    frames = SUPPORTED_FRAMES if item.command == CMD_NAV_WAYPOINT else COMMAND_FRAMES
+    if item.frame not in frames:
         return ItemProblem(
             RESULT_UNSUPPORTED_FRAME,
             f"item {item.seq}: frame {item.frame} is not supported (global 0, 3, 5, 6 "
@@ -91,11 +116,39 @@ def check_item_kind(item: MissionItem) -> ItemProblem | None:
                 mavlink2.MAV_MISSION_INVALID_PARAM1 + index - 1,
                 f"item {item.seq}: param{index} is {value}",
             )
+    if item.command == CMD_DO_CHANGE_SPEED:
+        return _check_speed(item)
+    if item.is_home:
+        return None  # a home item's params are not used
+    return _check_waypoint_params(item)
+
+
+def _check_waypoint_params(item: MissionItem) -> ItemProblem | None:
+    if item.param1 < 0.0:  # (NaN: no hold)
+        return ItemProblem(RESULT_INVALID_PARAM1, (
+            f"item {item.seq}: hold time (param1) {item.param1:g} s must be >= 0"))
+    if item.param2 < 0.0:  # (NaN or 0: the configured acceptance radius)
+        return ItemProblem(RESULT_INVALID_PARAM2, (
+            f"item {item.seq}: acceptance radius (param2) {item.param2:g} m must be >= 0"))
     return None
 
 
+def _check_speed(item: MissionItem) -> ItemProblem | None:
+    speed = item.param2
+    if speed > 0.0 or speed in (SPEED_NO_CHANGE, SPEED_DEFAULT):
+        return None
+    return ItemProblem(RESULT_INVALID_PARAM2, (
+        f"item {item.seq}: MAV_CMD_DO_CHANGE_SPEED speed (param2) {speed:g} m/s: must be "
+        "> 0, or -1 (no change) or -2 (back to the configured speed)"))
+
+
 def check_item_values(item: MissionItem) -> ItemProblem | None:
-    """Coordinate checks on a decoded item (natural units): finite, in range."""
+    """Coordinate checks on a decoded item (natural units): finite, in range.
+
+    Only a NAV_WAYPOINT has a position; other commands' x, y, z are not used.
+    """
+    if item.command != CMD_NAV_WAYPOINT:
+        return None
     if not math.isfinite(item.x):
         return ItemProblem(RESULT_INVALID_PARAM5_X, f"item {item.seq}: x is {item.x}")
     if not math.isfinite(item.y):
@@ -179,6 +232,13 @@ class Mission:
         return len(self.waypoint_seqs)
 
     @property
+    def waypoint_options(self) -> tuple[WaypointOptions, ...]:
+        """What each entry of ``waypoints_enu`` asks beyond its position: its hold time
+        and acceptance radius (NAV_WAYPOINT param1, param2) and the speed of the leg to
+        it (the last MAV_CMD_DO_CHANGE_SPEED before it), see :func:`mission_options`."""
+        return mission_options(self.items, self.waypoint_seqs)
+
+    @property
     def active_waypoints_enu(self) -> tuple[tuple[float, float], ...]:
         """The waypoints still to drive, from ``start_seq`` on (x east, y north) [m]."""
         return self.waypoints_enu[self.start_index :]
@@ -200,6 +260,32 @@ class Mission:
 
 
 EMPTY_MISSION = Mission()
+
+
+def mission_options(items: Sequence[MissionItem], waypoint_seqs: Sequence[int]
+                    ) -> tuple[WaypointOptions, ...]:
+    """The :class:`~neurotrack.waypoints.WaypointOptions` of each driven waypoint.
+
+    Hold time: NAV_WAYPOINT param1 [s] (0 or NaN: none). Acceptance radius: param2
+    [m] (0 or NaN: the configured one). Speed: the cruise speed in force on the way
+    to it, set by the last DO_CHANGE_SPEED item before it (param2 > 0 [m/s]; -2 back
+    to the configured speed; -1 no change). The items must have passed
+    :func:`check_item_kind`.
+    """
+    wanted = set(waypoint_seqs)
+    speed: float | None = None
+    out: list[WaypointOptions] = []
+    for item in items:
+        if item.command == CMD_DO_CHANGE_SPEED:
+            if item.param2 > 0.0:
+                speed = item.param2
+            elif item.param2 == SPEED_DEFAULT:
+                speed = None
+        elif item.seq in wanted:
+            hold = item.param1 if item.param1 > 0.0 else 0.0  # (NaN compares False)
+            accept = item.param2 if item.param2 > 0.0 else None
+            out.append(WaypointOptions(hold_s=hold, accept_radius_m=accept, speed_mps=speed))
+    return tuple(out)
 
 #: An origin that moved less than this is the same origin [m].
 ORIGIN_TOLERANCE_M = 0.01
@@ -256,11 +342,11 @@ def build_mission(
         problem = check_item(item)
         if problem is not None:
             raise MissionRejectedError(problem)
-        if item.is_home:
+        if not item.is_waypoint:
             continue
         points.append(_to_enu(item, origin))
         seqs.append(item.seq)
-    driven_global = any(it.is_global and not it.is_home for it in items)
+    driven_global = any(it.is_global and it.is_waypoint for it in items)
     return Mission(
         items=tuple(items),
         waypoints_enu=tuple(points),

@@ -10,7 +10,10 @@ what is wrong, with the MISSION_ACK result that says it:
 
 * over the budget: ``MAV_MISSION_NO_SPACE`` ("the path needs N samples for X km,
   over the limit of M");
-* undrivable (a corner that reverses on itself): ``MAV_MISSION_INVALID``.
+* undrivable (a corner that reverses on itself): ``MAV_MISSION_INVALID``;
+* a MAV_CMD_DO_CHANGE_SPEED faster than the rover's limit (``limits.max_speed_mps``):
+  ``MAV_MISSION_INVALID_PARAM2``, naming the item and the limit (a leg speed is
+  honoured within the configured limits, never clamped in silence).
 
 The whole mission is checked, not only from its current item, because a later
 MISSION_SET_CURRENT may start it from the first item; a path from a later item
@@ -35,7 +38,7 @@ from neurotrack.waypoints import (
 )
 
 from .model import Mission
-from .protocol import RESULT_NO_SPACE
+from .protocol import CMD_DO_CHANGE_SPEED, RESULT_INVALID_PARAM2, RESULT_NO_SPACE
 
 __all__ = ["RESULT_INVALID", "START_MARGIN_NODES", "PathProblem", "path_problem"]
 
@@ -48,19 +51,27 @@ PathProblem = tuple[int, str]  # (MISSION_ACK result, reason)
 
 
 def path_problem(mission: Mission, limits: PathLimits,
-                 budget: int = MAX_PATH_NODES - START_MARGIN_NODES) -> PathProblem | None:
+                 budget: int = MAX_PATH_NODES - START_MARGIN_NODES,
+                 max_speed_mps: float = math.inf) -> PathProblem | None:
     """Why the mission's path cannot be built within ``budget`` nodes, or None if it can.
 
     Args:
         mission: the mission as it would be stored.
         limits: the daemon's path limits (config ``path``).
         budget: the most nodes its path may need.
+        max_speed_mps: the fastest a DO_CHANGE_SPEED may ask for (config
+            ``limits.max_speed_mps``) [m/s].
     """
+    for item in mission.items:
+        if item.command == CMD_DO_CHANGE_SPEED and item.param2 > max_speed_mps:
+            return RESULT_INVALID_PARAM2, (
+                f"item {item.seq}: MAV_CMD_DO_CHANGE_SPEED {item.param2:g} m/s is faster "
+                f"than limits.max_speed_mps ({max_speed_mps:g} m/s)")
     points = mission.waypoints_enu
     if _distinct(points) < 2:
         return None  # one place to go: the path is the rover's leg to it
     try:
-        nodes = path_nodes(points, limits)
+        nodes = path_nodes(points, limits, mission.waypoint_options)
     except ValueError as exc:
         return RESULT_INVALID, f"path cannot be built: {exc}"
     if nodes > budget:

@@ -49,6 +49,7 @@ MavMessage = Any  # a pymavlink MAVLink_message (pymavlink ships no type hints)
 MISSION_TYPE_MISSION = mavlink2.MAV_MISSION_TYPE_MISSION  # 0
 MISSION_TYPE_ALL = mavlink2.MAV_MISSION_TYPE_ALL  # 255
 CMD_NAV_WAYPOINT = mavlink2.MAV_CMD_NAV_WAYPOINT  # 16
+CMD_DO_CHANGE_SPEED = mavlink2.MAV_CMD_DO_CHANGE_SPEED  # 178
 CMD_DO_SET_MISSION_CURRENT = mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT  # 224
 
 FRAME_GLOBAL = mavlink2.MAV_FRAME_GLOBAL  # 0, absolute altitude
@@ -56,19 +57,25 @@ FRAME_LOCAL_NED = mavlink2.MAV_FRAME_LOCAL_NED  # 1
 FRAME_GLOBAL_RELATIVE_ALT = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT  # 3
 FRAME_GLOBAL_INT = mavlink2.MAV_FRAME_GLOBAL_INT  # 5
 FRAME_GLOBAL_RELATIVE_ALT_INT = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT  # 6
+FRAME_MISSION = mavlink2.MAV_FRAME_MISSION  # 2, "not a position": how QGC sends DO_* items
 
 GLOBAL_FRAMES = frozenset(
     {FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT}
 )
 LOCAL_FRAMES = frozenset({FRAME_LOCAL_NED})
 SUPPORTED_FRAMES = GLOBAL_FRAMES | LOCAL_FRAMES
-SUPPORTED_COMMANDS = frozenset({CMD_NAV_WAYPOINT})
+SUPPORTED_COMMANDS = frozenset({CMD_NAV_WAYPOINT, CMD_DO_CHANGE_SPEED})
+#: Frames a command without a position (DO_CHANGE_SPEED) may carry: any of ours, or
+#: MAV_FRAME_MISSION as QGroundControl sends it.
+COMMAND_FRAMES = SUPPORTED_FRAMES | {FRAME_MISSION}
 
 RESULT_ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED  # 0
 RESULT_ERROR = mavlink2.MAV_MISSION_ERROR  # 1
 RESULT_UNSUPPORTED_FRAME = mavlink2.MAV_MISSION_UNSUPPORTED_FRAME  # 2
 RESULT_UNSUPPORTED = mavlink2.MAV_MISSION_UNSUPPORTED  # 3
 RESULT_NO_SPACE = mavlink2.MAV_MISSION_NO_SPACE  # 4
+RESULT_INVALID_PARAM1 = mavlink2.MAV_MISSION_INVALID_PARAM1  # 6
+RESULT_INVALID_PARAM2 = mavlink2.MAV_MISSION_INVALID_PARAM2  # 7
 RESULT_INVALID_PARAM5_X = mavlink2.MAV_MISSION_INVALID_PARAM5_X  # 10
 RESULT_INVALID_PARAM6_Y = mavlink2.MAV_MISSION_INVALID_PARAM6_Y  # 11
 RESULT_INVALID_PARAM7 = mavlink2.MAV_MISSION_INVALID_PARAM7  # 12
@@ -118,6 +125,12 @@ class ReplyLink(Protocol):
 
     def send(self, msg: MavMessage) -> None:
         """Send one pymavlink message object, packed with the link's own ids."""
+
+
+def command_name(command: int) -> str:
+    """MAV_CMD number -> its name ("MAV_CMD_DO_JUMP"), or "MAV_CMD(n)" for an unknown one."""
+    entry = mavlink2.enums["MAV_CMD"].get(command)
+    return entry.name if entry is not None else f"MAV_CMD({command})"
 
 
 def result_name(result: int) -> str:
@@ -237,14 +250,17 @@ class MissionItem:
     Attributes:
         seq: position in the mission, 0-based.
         frame: MAV_FRAME (0, 3, 5, 6 global; 1 MAV_FRAME_LOCAL_NED).
-        command: MAV_CMD (only 16, MAV_CMD_NAV_WAYPOINT, is flown).
+        command: MAV_CMD (16 MAV_CMD_NAV_WAYPOINT is driven to; 178
+            MAV_CMD_DO_CHANGE_SPEED sets the speed of the legs after it).
         x: latitude [deg] in a global frame; north [m] in MAV_FRAME_LOCAL_NED.
         y: longitude [deg] in a global frame; east [m] in MAV_FRAME_LOCAL_NED.
         z: altitude [m] (frame's reference) or down [m] (local); unused by a rover.
-        param1: NAV_WAYPOINT hold time [s].
-        param2: NAV_WAYPOINT acceptance radius [m].
-        param3: NAV_WAYPOINT pass radius [m].
-        param4: NAV_WAYPOINT yaw [deg] (NaN: unchanged).
+        param1: NAV_WAYPOINT hold time [s]; DO_CHANGE_SPEED speed type (unused).
+        param2: NAV_WAYPOINT acceptance radius [m] (0: the configured
+            ``path.arrival_tolerance_m``); DO_CHANGE_SPEED speed [m/s] (-1 no
+            change, -2 back to the configured cruise speed).
+        param3: NAV_WAYPOINT pass radius [m] (unused, as by ArduPilot Rover).
+        param4: NAV_WAYPOINT yaw [deg] (unused; NaN: unchanged).
         current: 1 on the item that is current (QGC WPL files mark home so).
         autocontinue: 1 to continue to the next item.
     """
@@ -274,6 +290,11 @@ class MissionItem:
         A home item is stored and downloaded like any other, but never driven to.
         """
         return self.seq == 0 and self.is_global and self.command == CMD_NAV_WAYPOINT
+
+    @property
+    def is_waypoint(self) -> bool:
+        """True for a NAV_WAYPOINT that is driven to (not the home item)."""
+        return self.command == CMD_NAV_WAYPOINT and not self.is_home
 
     def params(self) -> tuple[float, float, float, float]:
         """(param1, param2, param3, param4)."""

@@ -168,7 +168,7 @@ def test_unsupported_command_is_refused_and_the_old_mission_stays(tmp_path: Path
     rig.feed(rig.gcs.item_int(0, 0, 0))
     rig.feed(rig.gcs.item_int(1, 0, 0, command=mav.MAV_CMD_NAV_LOITER_UNLIM))
     assert acks(rig.link) == [mav.MAV_MISSION_UNSUPPORTED]
-    assert "command 17" in texts(rig.link)
+    assert "MAV_CMD_NAV_LOITER_UNLIM (17) is not supported" in texts(rig.link)
     assert rig.server.current == old
     assert rig.store.path.read_bytes() == on_disk
     assert len(rig.missions) == 1

@@ -78,7 +78,7 @@ def test_corrupt_store_file_raises_a_clear_error_naming_the_file(
 @pytest.mark.parametrize(
     ("edit", "problem"),
     [
-        (lambda d: d["items"][1].update(command=22), "command 22 is not supported"),
+        (lambda d: d["items"][1].update(command=22), r"NAV_TAKEOFF \(22\) is not supported"),
         (lambda d: d["items"][1].update(seq=5), r"items\[1\].seq is 5"),
         (lambda d: d["items"][0].update(x=123.0), "latitude 123.0"),
         (lambda d: d["items"][1].pop("frame"), r"items\[1\] lacks frame"),

@@ -84,7 +84,8 @@ BAD = [
      "x must be a number, got 'abc'"),
     ("wpl", H + HOME + "\n1\t0\t3\t16\t0\t0\t0\t0\t91.5\t1\t0\t1\n", 4,
      "latitude 91.5 is outside"),
-    ("wpl", H + "0\t0\t1\t22\t0\t0\t0\t0\t1\t1\t0\t1\n", 2, "command 22 is not supported"),
+    ("wpl", H + "0\t0\t1\t22\t0\t0\t0\t0\t1\t1\t0\t1\n", 2,
+     "MAV_CMD_NAV_TAKEOFF (22) is not supported"),
     ("wpl", H + L0 + "2\t0\t1\t16\t0\t0\t0\t0\t1\t1\t0\t1\n", 3, "seq 2 where 1 was expected"),
     ("wpl", "QGC WPL 110\n", None, "empty mission"),
     ("wpl", "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35\t149\t0\t1\n", None, "empty mission"),
@@ -261,7 +262,8 @@ def test_a_complex_item_in_a_plan_is_refused_by_name() -> None:
 
 def test_a_plan_item_the_daemon_would_refuse_is_named_by_its_place_in_the_plan() -> None:
     text = _plan([_simple(-35.3601, 149.16), _simple(-35.3602, 149.16, command=22)])
-    with pytest.raises(WaypointFileError, match=r"^p.plan: mission.items\[1\]: command 22 is not"):
+    with pytest.raises(WaypointFileError,
+                       match=r"^p.plan: mission.items\[1\]: MAV_CMD_NAV_TAKEOFF \(22\) is not"):
         parse_text(text, "plan", "p.plan")
 
 
