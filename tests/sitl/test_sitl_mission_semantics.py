@@ -90,7 +90,8 @@ def test_a_speed_change_sets_the_next_legs_speed(sitl: Sitl, tmp_path: Path) -> 
     sitl.stop_daemon()
     first = [r.v for r in truth if 3.0 <= r.x <= 7.0 and abs(r.y) < 0.5]
     second = [r.v for r in truth if 13.0 <= r.x <= 17.0 and abs(r.y) < 0.5]
-    assert first and second, "the rover did not drive both legs"
+    assert first, "the rover did not drive the first leg"
+    assert second, "the rover did not drive the second leg"
     assert sum(first) / len(first) == pytest.approx(0.8, abs=0.08)
     assert sum(second) / len(second) == pytest.approx(0.4, abs=0.04)
     assert max(r.x for r in truth) == pytest.approx(20.0, abs=0.3)
