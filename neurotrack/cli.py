@@ -6,7 +6,7 @@ it is run, by name from the table below (the lazy-table pattern of python-can's
 nor the simulator, and ``neurotrack run`` on a rover never imports matplotlib,
 cantools or the simulator.
 
-    run, upload, mission, status           -> neurotrack.service.cli
+    run, upload, mission, status, config   -> neurotrack.service.cli
     sim, simulate, paper, tune, demo, plot -> neurotrack.sim.cli
     plot MISSION_FILE (a path preview)     -> neurotrack.service.cli
 
@@ -31,6 +31,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                 "download, clear or set-current: the daemon's mission"),
     "status": ("neurotrack.service.cli",
                "the daemon and its vehicle: state and reason, mode, position, item, links"),
+    "config": ("neurotrack.service.cli",
+               "the config template and systemd unit; check a config file"),
     "sim": ("neurotrack.sim.cli", "run the SITL rover (MAVLink and/or CAN)"),
     "simulate": ("neurotrack.sim.cli", "run a scenario file offline and print its metrics"),
     "paper": ("neurotrack.sim.cli", "reproduce the paper's section 3 (figures + metrics)"),

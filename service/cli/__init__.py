@@ -1,4 +1,4 @@
-"""The daemon package's command-line front ends: run, upload, mission, status, and
+"""The daemon package's command-line front ends: run, upload, mission, status, config and
 ``plot`` for a mission file (the path preview; run logs are the simulator's plot).
 
 Each lives in its own module, imported only when its command runs, so that
@@ -15,6 +15,7 @@ _MODULES = {
     "upload": ".upload",
     "mission": ".upload",
     "status": ".status",
+    "config": ".config_cmd",
     "plot": ".preview",  # plot MISSION_FILE (the dispatcher sends logs to the simulator's)
 }
 

@@ -17,6 +17,7 @@ PARSERS: dict[str, tuple[str, Callable[[Any], argparse.ArgumentParser]]] = {
     "upload": ("neurotrack.service.cli.upload", lambda m: m._upload_parser()),
     "mission": ("neurotrack.service.cli.upload", lambda m: m._mission_parser()),
     "status": ("neurotrack.service.cli.status", lambda m: m._parser("status")),
+    "config": ("neurotrack.service.cli.config_cmd", lambda m: m._parser("config")),
     "sim": ("neurotrack.sim.sim_cli", lambda m: m.build_parser()),
     "simulate": ("neurotrack.sim.offline", lambda m: m._parser("simulate")),
     "paper": ("neurotrack.sim.paper", lambda m: m._parser("paper")),

@@ -1,0 +1,124 @@
+# SPDX-License-Identifier: MIT
+# neurotrack daemon configuration (/etc/neurotrack/neurotrack.yaml).
+#
+# Every key is shown with its built-in default; delete what you do not change.
+# `neurotrack config --defaults` prints this file; `neurotrack config check FILE`
+# validates yours. The file is read with yaml.safe_load and validated at start-up:
+# any problem (unknown key, wrong type, value out of range, bad URL) is reported
+# with its dotted key and `neurotrack run` exits with status 2 before opening any link.
+# Command-line flags (--link, --gcs, --rate, --state-dir, --auto-engage,
+# --speedup) override the matching keys. Units are in the key names.
+
+link:
+  # The autopilot link (the grammar: docs/LINKS.md). A MAVLink URL: udpin:HOST:PORT,
+  # udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyACM0,57600 (or
+  # serial:/dev/ttyACM0:57600; 115200 baud if none is given); or a CAN bus:
+  # can:INTERFACE:CHANNEL (can:socketcan:can0, can:virtual:ch0).
+  url: udpin:127.0.0.1:14550
+  # A second MAVLink endpoint for ground-station tools and `neurotrack upload /
+  # mission / status` (missions and telemetry). null disables it.
+  gcs_url: udpin:127.0.0.1:14560
+  # Our MAVLink identity: system id and component id (191 = ONBOARD_COMPUTER).
+  system_id: 1
+  component_id: 191
+  # The only autopilot we trust: poses and heartbeats from anyone else are ignored.
+  autopilot_system: 1
+  autopilot_component: 1
+  # LOCAL_POSITION_NED / ATTITUDE rate requested from the autopilot [Hz], at most 50.
+  # ArduPilot denies intervals under 1250 // SCHED_LOOP_RATE ms: above 40 Hz with
+  # Rover's default SCHED_LOOP_RATE of 50 (docs/PROTOCOL_NOTES.md).
+  stream_rate_hz: 50.0
+  # NAMED_VALUE_FLOAT telemetry rate on both links [Hz].
+  telemetry_rate_hz: 2.0
+  # MAVLink 2 signing key file (64 hex characters = 32 bytes), or null for none.
+  # With a key, unsigned or badly signed messages are dropped and counted.
+  signing_key_path: null
+  # false: the operator selects GUIDED and arms; the daemon only streams setpoints.
+  # true: the daemon sets GUIDED and arms itself at start-up, after an autopilot
+  # reboot and after a mission upload (never after a pilot's mode change otherwise).
+  auto_engage: false
+
+can:
+  # Used only when link.url is can:...; names must exist in the DBC.
+  dbc_path: null            # null: the packaged default (deploy/rover.dbc)
+  bitrate: null             # [bit/s] for interfaces that need one; null: interface default
+  pose_xy_frame: POSE_XY
+  pose_theta_frame: POSE_THETA
+  command_frame: VEL_CMD
+  x_signal: x_m
+  y_signal: y_m
+  theta_signal: theta_rad
+  v_signal: v_mps
+  w_signal: w_rad_s
+  enable_signal: enable
+  counter_signal: counter
+  crc_signal: crc
+
+loop:
+  # Control rate [Hz], 10 to 200.
+  rate_hz: 50.0
+  # Clock speed-up for SITL only (>= 1); refused unless every link is loopback/virtual.
+  speedup: 1.0
+
+controller:
+  # neural (the paper's eqs 9-11) | neural_bounded (eq 11 through a second shunting
+  # neuron: |w - wd| <= b_w always, no jump in w; docs/PAPER.md) | backstepping (eq 26)
+  # | pure_pursuit.
+  type: neural
+  # Gains of the chosen type only (another type's gain is an error); omitted ones
+  # take their defaults (shown: the paper's straight-line run).
+  # neural: a (A) [1/s], b (B) and d (D) [m/s] (b must equal d), k2, k3, tau_s [s].
+  # neural_bounded: the neural gains plus a_w (Aw) [1/s] and b_w (Bw) [rad/s], the turn
+  #   neuron's rate and bound (defaults 10, 10; keep a_w * k3 > k2 * cruise speed, and
+  #   b_w at most limits.max_yaw_rate_rad_s). `neurotrack tune` prints this section
+  #   for a rover's limits.
+  # backstepping: c1, c2, c3, tau_s.  pure_pursuit: lookahead_m [m], tau_s.
+  a: 5.0
+  b: 3.0
+  d: 3.0
+  k2: 5.0
+  k3: 2.0
+  tau_s: 0.5
+
+limits:
+  # The rover's limits. Every command leaving the daemon is clamped to them, and
+  # while tracking its change per tick is limited by the accelerations.
+  max_speed_mps: 1.0
+  max_accel_mps2: 1.0
+  max_yaw_rate_rad_s: 1.5
+  max_yaw_accel_rad_s2: 3.0
+
+path:
+  # How mission waypoints become a smooth, timed reference.
+  cruise_speed_mps: 0.8          # <= limits.max_speed_mps
+  max_accel_mps2: 0.5
+  max_lateral_accel_mps2: 0.5
+  max_yaw_rate_rad_s: 0.8        # <= limits.max_yaw_rate_rad_s
+  turn_radius_m: 0.7             # corner radius [m] (a 90° corner passes its waypoint
+                                 # at ~0.44 x this); null: the tightest at cruise speed
+  start_tau_s: 0.5               # start-up ramp time constant [s]; 0 = none
+  arrival_tolerance_m: 0.3       # distance to the last waypoint that counts as arrived
+  max_lead_m: 1.0                # the reference waits when it leads the rover by this
+
+safety:
+  # A pose older than this is stale: decelerate to zero and hold until it returns.
+  pose_timeout_s: 0.3
+  # A jump between pose samples beyond this (plus top speed times the gap) is
+  # rejected, counted and treated as no pose.
+  max_pose_jump_m: 1.0
+  # After this long without an accepted pose the next finite one is a new anchor.
+  reanchor_after_s: 3.0
+  # Further than this from the path: stop and report instead of chasing it.
+  abort_distance_m: 3.0
+  # No heartbeat for this long: the vehicle is gone; stop commanding motion.
+  vehicle_timeout_s: 3.0
+
+storage:
+  # Mission store (mission.json) and run logs (runs/run-<UTC>.csv). Left unset, it
+  # is $STATE_DIRECTORY, which systemd sets from the unit's StateDirectory=neurotrack
+  # (/var/lib/neurotrack), else $XDG_STATE_HOME/neurotrack (~/.local/state/neurotrack).
+  # state_dir: /var/lib/neurotrack
+  # Write the per-tick run log (pose, reference, error, command, timing).
+  run_log: true
+  # debug | info | warning | error (key=value lines on stderr / the journal).
+  log_level: info
