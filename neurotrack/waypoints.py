@@ -154,10 +154,17 @@ class _Shape:
 
 
 def _shape(vertices: FloatArray, index_map: list[int], options: tuple[WaypointOptions, ...],
-           radius_m: float, start: tuple[float, float] | None) -> _Shape:
+           radius_m: float, start: tuple[float, float] | None,
+           labels: Sequence[str] | None = None) -> _Shape:
     """Add the virtual corners of a start heading (``start`` = (heading, radius)) and
-    of every stop (a stop leaves along its arrival heading, see the module docstring)."""
-    first_input = {v: i for i, v in reversed(list(enumerate(index_map)))}
+    of every stop (a stop leaves along its arrival heading, see the module docstring).
+
+    ``labels`` name the input points in errors (default "waypoint <index>")."""
+    if labels is not None and len(labels) != len(index_map):
+        raise ValueError(f"labels must name every point: {len(labels)} for "
+                         f"{len(index_map)} points")
+    first = {v: i for i, v in reversed(list(enumerate(index_map)))}
+    name = {v: f"waypoint {i}" if labels is None else labels[i] for v, i in first.items()}
     last = len(vertices) - 1
     stop_vertices = {index_map[i] for i, o in enumerate(options) if i > 0 and o.hold_s > 0.0}
     rows: list[FloatArray] = [vertices[0]]
@@ -175,11 +182,11 @@ def _shape(vertices: FloatArray, index_map: list[int], options: tuple[WaypointOp
         before = rows[-1]
         rows.append(vertices[v])
         position.append(len(rows) - 1)
-        names.append(f"waypoint {first_input[v]}")
+        names.append(name[v])
         if v in stop_vertices and v < last:
             stops.append(len(rows) - 1)
             arrival = math.atan2(vertices[v][1] - before[1], vertices[v][0] - before[0])
-            turn(v, arrival, radius_m, f"the turn after waypoint {first_input[v]},")
+            turn(v, arrival, radius_m, f"the turn after {name[v]},")
     stops.append(len(rows) - 1)
     return _Shape(np.array(rows), position, names, stops)
 
@@ -191,7 +198,8 @@ def _leg_speeds(options: tuple[WaypointOptions, ...], limits: PathLimits) -> tup
 
 
 def path_nodes(points_xy: Points, limits: PathLimits,
-               options: Sequence[WaypointOptions] | None = None) -> int:
+               options: Sequence[WaypointOptions] | None = None,
+               labels: Sequence[str] | None = None) -> int:
     """How many nodes the path from rest through ``points_xy`` needs (its build cost).
 
     Shapes the path (pieces only, about 10 us a waypoint), makes no nodes: a cheap
@@ -202,7 +210,7 @@ def path_nodes(points_xy: Points, limits: PathLimits,
     """
     vertices, index_map = clean_points(points_xy)
     opts = _options_for(len(index_map), options)
-    shape = _shape(vertices, index_map, opts, limits.corner_radius_m, None)
+    shape = _shape(vertices, index_map, opts, limits.corner_radius_m, None, labels)
     deflection, fillet, tangent = fit_corners(shape.vertices, limits.corner_radius_m,
                                               shape.names)
     pieces, _ = lay_pieces(shape.vertices, deflection, fillet, tangent)
@@ -272,6 +280,7 @@ class WaypointPath:
         start_heading_rad: float | None = None,
         max_nodes: int = MAX_PATH_NODES,
         options: Sequence[WaypointOptions] | None = None,
+        labels: Sequence[str] | None = None,
     ) -> WaypointPath:
         """Shape and time a path through ``points_xy`` ([[x, y], ...] [m], ENU).
 
@@ -284,6 +293,8 @@ class WaypointPath:
             max_nodes: the node budget (checked before the nodes are made).
             options: one per point: stops, acceptance radii, leg speeds (see the
                 module docstring); None = none of them.
+            labels: one per point, naming it in errors ("item 3"); None =
+                "waypoint <index>".
 
         Raises:
             PathBudgetError: (a ValueError) the path needs more than ``max_nodes``.
@@ -304,7 +315,7 @@ class WaypointPath:
                 radius, v0 * v0 / limits.max_lateral_accel_mps2, v0 / limits.max_yaw_rate_rad_s
             )
             start = (start_heading_rad, start_radius)
-        shape = _shape(vertices, index_map, opts, radius, start)
+        shape = _shape(vertices, index_map, opts, radius, start, labels)
         deflection, fillet, tangent = fit_corners(shape.vertices, radius, shape.names)
         pieces, vertex_s = lay_pieces(shape.vertices, deflection, fillet, tangent)
         speeds = _leg_speeds(opts, limits)

@@ -51,6 +51,7 @@ from .control.tick import ControlLoop, ControlSurface, TickRecord
 from .errors import InitializationError
 from .logs import RateLimitedLog
 from .mavlink.link import MavlinkLink, MavMessage
+from .mavlink.progress import MissionProgress, MissionView
 from .mavlink.replay import ReplayWindow, window_for, write_snapshot
 from .mavlink.telemetry import StatusSnapshot, Telemetry
 from .mavlink.transport import MavlinkTransport
@@ -162,6 +163,8 @@ class Daemon:
         self.links: list[MavlinkLink] = []  # the autopilot's (MAVLink transports), the GCS's
         self.missions: MissionServer | None = None
         self.telemetry: Telemetry | None = None
+        self.progress: MissionProgress | None = None  # MISSION_CURRENT, MISSION_ITEM_REACHED
+        self._mission_view = MissionView()
         self.runlog: RunLog | None = None
         self.origin: GlobalOrigin | None = None
         self.last_record: TickRecord | None = None
@@ -200,13 +203,28 @@ class Daemon:
             raise InitializationError(f"stored mission is unusable: {exc}") from exc
         current = server.current
         if current is not None and not current.is_empty:
-            self.control.set_mission(current.waypoints_enu, current.start_index,
-                                     current.waypoint_options)
-            self._mission_seqs = current.waypoint_seqs
-            _log.info("event=mission_reloaded waypoints=%d start=%d path=%s",
-                      len(current.waypoints_enu), current.start_index,
+            self._load_mission(current)
+            _log.info("event=mission_reloaded waypoints=%d start_seq=%d path=%s",
+                      len(current.waypoints_enu), current.start_seq,
                       self.config.storage.mission_path)
         return server
+
+    def _load_mission(self, mission: Mission) -> None:
+        """Hand a mission to the loop and to the progress report (empty = cleared)."""
+        if mission.is_empty:
+            self.control.set_mission((), 0, (), ())
+            self._mission_seqs = ()
+            self._mission_view = MissionView()
+        else:
+            options = mission.waypoint_options
+            self.control.set_mission(mission.waypoints_enu, mission.start_index, options,
+                                     mission.waypoint_seqs)
+            self._mission_seqs = mission.waypoint_seqs
+            self._mission_view = MissionView(len(mission.items), mission.waypoint_seqs,
+                                             mission.start_index,
+                                             tuple(o.hold_s for o in options))
+        if self.progress is not None:
+            self.progress.set_mission(self._mission_view)
 
     def _gcs_link(self) -> MavlinkLink:
         url = self.config.gcs_link_url
@@ -249,6 +267,9 @@ class Daemon:
         for each in self.links:
             each.add_handler(self._on_mavlink)
         self.telemetry = self._make_telemetry()
+        if self.telemetry is not None:
+            self.progress = MissionProgress(self.links, self.telemetry.send_text)
+            self.progress.set_mission(self._mission_view)
         if self.config.storage.run_log:
             self.runlog = RunLog(run_log_path(self.config.storage.runs_dir))
             _log.info("event=run_log path=%s", self.runlog.path)
@@ -368,12 +389,10 @@ class Daemon:
             self.telemetry.handle(msg, link)
 
     def _on_mission(self, mission: Mission) -> None:
+        self._load_mission(mission)
         waypoints = () if mission.is_empty else mission.waypoints_enu
-        self.control.set_mission(waypoints, mission.start_index,
-                                 () if mission.is_empty else mission.waypoint_options)
-        self._mission_seqs = () if mission.is_empty else mission.waypoint_seqs
-        _log.info("event=mission_loaded waypoints=%d start=%d state=%s", len(waypoints),
-                  mission.start_index, self.control.state.name.lower())
+        _log.info("event=mission_loaded waypoints=%d start_seq=%d state=%s", len(waypoints),
+                  mission.start_seq, self.control.state.name.lower())
         if waypoints:
             self._engage_wanted.set()
 
@@ -482,7 +501,8 @@ class Daemon:
                 self.runlog = None
         if self.telemetry is not None:
             try:
-                self.telemetry.publish(self.snapshot(record), record.t)
+                current = self._publish_progress(record)
+                self.telemetry.publish(self.snapshot(record, current), record.t)
             except Exception as exc:  # telemetry is a report, never a reason to stop steering
                 self._limited.log(logging.ERROR, "telemetry_failed", "error=%r", str(exc))
         now_real = time.monotonic()
@@ -491,16 +511,34 @@ class Daemon:
             self._last_status_real_s = now_real
             self.notifier.status(self._status_text())
 
-    def snapshot(self, record: TickRecord) -> StatusSnapshot:
-        """The telemetry snapshot of a tick (nothing about a vehicle that is gone)."""
+    def _publish_progress(self, record: TickRecord) -> int | None:
+        """MISSION_CURRENT and MISSION_ITEM_REACHED for this tick; returns the current
+        item's seq (None without a mission)."""
+        if self.progress is None:
+            return self._item_seq(record.waypoint_index)
+        vehicle = self._vehicle
+        current = self.progress.update(
+            record.t, tracking=record.state == "tracking", waypoint_index=record.waypoint_index,
+            reached_index=record.reached_index, complete=record.mission_complete,
+            guided=None if vehicle is None else vehicle.guided)
+        return current.seq if self._mission_view.items else None
+
+    def snapshot(self, record: TickRecord, current_seq: int | None = None) -> StatusSnapshot:
+        """The telemetry snapshot of a tick (nothing about a vehicle that is gone).
+
+        ``current_seq``: the current item as MISSION_CURRENT says it (default: the
+        waypoint being driven to, if any).
+        """
         err = record.error
         vehicle, pose = self._vehicle, record.pose
+        if current_seq is None:
+            current_seq = self._item_seq(record.waypoint_index)
         snap = StatusSnapshot(
             state=record.state, cross_track_m=record.cross_track_m,
             pos_error_m=None if err is None else math.hypot(err.e_d, err.e_l),
             rate_hz=self.stats.rate_hz(record.t), missed_ticks=self.stats.missed,
             rejected_poses=self.rejected_poses,
-            waypoint_index=self._item_seq(record.waypoint_index),
+            waypoint_index=current_seq,
             pose_age_s=record.pose_age_s, progress=record.progress,
             engaged=record.engaged, reason=record.reason, severity=record.severity,
             mode=None if vehicle is None else vehicle.custom_mode,

@@ -53,6 +53,7 @@ class PathRequest:
         first_wp: mission index of the path's second point.
         options: per point, what it asks beyond its position (holds, acceptance
             radii, leg speeds); the rover's start point asks nothing.
+        labels: per point, its name in errors ("item 3", as ground stations count).
     """
 
     generation: int
@@ -63,11 +64,13 @@ class PathRequest:
     start_pose: Pose
     first_wp: int
     options: tuple[WaypointOptions, ...] | None = None
+    labels: tuple[str, ...] | None = None
 
     def build(self) -> WaypointPath:
         """Build the path (pure computation; raises ValueError for an undrivable one)."""
         return WaypointPath.build(self.points, self.limits, self.start_speed_mps,
-                                  self.start_heading_rad, options=self.options)
+                                  self.start_heading_rad, options=self.options,
+                                  labels=self.labels)
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,6 +119,7 @@ class MissionReference:
         self.defer_builds = defer_builds
         self.waypoints: tuple[tuple[float, float], ...] = ()
         self.options: tuple[WaypointOptions, ...] | None = None  # one per waypoint
+        self.seqs: tuple[int, ...] | None = None  # the mission seq of each waypoint
         self._mission = 0  # bumped by every set_mission
         self._start = 0  # mission index of the first waypoint still ahead, without a path
         self._active: _ActivePath | None = None
@@ -157,11 +161,22 @@ class MissionReference:
         # The path's points are the rover's start, then mission waypoints from first_wp.
         return active.first_wp + min(gov.reached, len(gov.path.waypoint_s) - 1) - 1
 
+    @property
+    def reached_index(self) -> int | None:
+        """Mission index of the last waypoint the rover has reached on this mission's path
+        (the one before the path's first while it has reached none); None without a path."""
+        active = self._current()
+        if active is None:
+            return None
+        index = active.first_wp + active.governor.reached - 2
+        return index if index >= 0 else None
+
     # ----------------------------------------------------------------- events
 
     def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int,
                     keep_driving: bool,
-                    options: Sequence[WaypointOptions] | None = None) -> bool:
+                    options: Sequence[WaypointOptions] | None = None,
+                    seqs: Sequence[int] | None = None) -> bool:
         """Load a mission (empty = cleared); returns True if it has a waypoint to drive to.
 
         Args:
@@ -170,15 +185,19 @@ class MissionReference:
             keep_driving: the rover is tracking: keep driving the current path until the
                 new one is ready (:meth:`take_over`), for a takeover without a jump.
             options: one per waypoint (holds, acceptance radii, leg speeds); None: none.
+            seqs: the mission seq of each waypoint, to name them in errors ("item 3");
+                None: they are named by their index.
 
         Raises:
-            ValueError: ``options`` does not match the waypoints one for one.
+            ValueError: ``options`` or ``seqs`` do not match the waypoints one for one.
         """
-        if options is not None and len(options) != len(waypoints_enu):
-            raise ValueError(f"{len(options)} waypoint options for {len(waypoints_enu)} "
-                             "waypoints")
+        for name, given in (("options", options), ("seqs", seqs)):
+            if given is not None and len(given) != len(waypoints_enu):
+                raise ValueError(f"{len(given)} waypoint {name} for {len(waypoints_enu)} "
+                                 "waypoints")
         self._mission += 1
         self.options = None if options is None else tuple(options)
+        self.seqs = None if seqs is None else tuple(seqs)
         self.waypoints = tuple((float(x), float(y)) for x, y in waypoints_enu)
         self._start = min(max(start_index, 0), len(self.waypoints))
         has = self._start < len(self.waypoints)
@@ -303,12 +322,15 @@ class MissionReference:
                 points: Sequence[tuple[float, float]], first_wp: int) -> ValueError | None:
         """Build the path from ``pose`` through ``points`` now, or file the request."""
         self._generation += 1
-        options = None
+        options = labels = None
         if self.options is not None:
             ahead = self.options[first_wp : first_wp + len(points)]
             options = (WaypointOptions(), *ahead)
+        if self.seqs is not None:
+            named = self.seqs[first_wp : first_wp + len(points)]
+            labels = ("the rover's position", *(f"item {seq}" for seq in named))
         request = PathRequest(self._generation, ((pose.x, pose.y), *points), self.path_limits,
-                              start_speed_mps, pose.theta, pose, first_wp, options)
+                              start_speed_mps, pose.theta, pose, first_wp, options, labels)
         self.path_builds += 1
         if self.defer_builds:
             self._awaited, self._claimed = request, False

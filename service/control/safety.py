@@ -251,6 +251,7 @@ class SafetyMonitor:
         self.vehicle: VehicleStatus | None = None
         self.has_mission = False
         self.mission_finished = False
+        self.finished_by: StopReason | None = None  # what ended the mission, if it ended
         self._finished: tuple[str, Severity] = ("mission finished", Severity.NOTICE)
         self._off: str | None = self.reason  # disengaged_reason at the last update
         self._transitions: list[Transition] = []
@@ -265,6 +266,7 @@ class SafetyMonitor:
         """A new mission (True) or a cleared one (False) was loaded."""
         self.has_mission = has_mission
         self.mission_finished = False
+        self.finished_by = None
 
     def on_link(self, problem: str | None) -> None:
         """The link's last error ("connection refused", "device absent"), None when fine."""
@@ -332,6 +334,7 @@ class SafetyMonitor:
             self.stop_reason = reason
             if reason.finishes_mission:
                 self.mission_finished = True
+                self.finished_by = reason
                 self._finished = (detail or reason.value, reason.severity)
             self._go(State.STOPPING, reason.value, now, detail=detail, severity=reason.severity)
 

@@ -59,6 +59,8 @@ class TickRecord:
         rejected_poses: pose samples the gate has refused so far (count).
         transitions: the state changes since the previous tick (oldest first).
         severity: MAV_SEVERITY with which the state and reason are announced.
+        reached_index: index of the last mission waypoint reached (None: none yet).
+        mission_complete: the mission ended by arriving at its last waypoint.
     """
 
     t: float
@@ -77,6 +79,8 @@ class TickRecord:
     rejected_poses: int = 0
     transitions: tuple[Transition, ...] = ()
     severity: int = int(Severity.INFO)
+    reached_index: int | None = None
+    mission_complete: bool = False
 
 
 class ControlSurface(Protocol):
@@ -101,7 +105,8 @@ class ControlSurface(Protocol):
     def on_link(self, problem: str | None) -> None: ...
 
     def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int,
-                    options: Sequence[WaypointOptions] | None = None) -> None: ...
+                    options: Sequence[WaypointOptions] | None = None,
+                    seqs: Sequence[int] | None = None) -> None: ...
 
     def engage_reason(self, now: float) -> str | None: ...
 
@@ -187,14 +192,16 @@ class ControlLoop:
         self.safety.on_link(problem)
 
     def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int,
-                    options: Sequence[WaypointOptions] | None = None) -> None:
+                    options: Sequence[WaypointOptions] | None = None,
+                    seqs: Sequence[int] | None = None) -> None:
         """Load a mission (empty = cleared); a running one is taken over without a jump.
 
-        ``options``: one per waypoint (holds, acceptance radii, leg speeds).
+        ``options``: one per waypoint (holds, acceptance radii, leg speeds); ``seqs``:
+        each waypoint's mission seq, to name it in errors as ground stations count.
         """
         tracking = self.safety.state is State.TRACKING
         self.safety.on_mission(self.reference.set_mission(waypoints_enu, start_index, tracking,
-                                                          options))
+                                                          options, seqs))
 
     def engage_reason(self, now: float) -> str | None:
         """Why the vehicle should be engaged: a mission is loaded and it is not (else None)."""
@@ -237,7 +244,9 @@ class ControlLoop:
                           None if stamp is None else now - stamp, ref, error, cross, command,
                           timing.jitter_s, self.reference.waypoint_index,
                           self.reference.progress, self.safety.reason, self.safety.engaged,
-                          self.poses.rejected, tuple(changes), int(self.safety.severity))
+                          self.poses.rejected, tuple(changes), int(self.safety.severity),
+                          self.reference.reached_index,
+                          self.safety.finished_by is StopReason.MISSION_DONE)
 
     def _follow(self, sample: PoseSample | None, now: float) -> list[Transition]:
         """React to the state changes: entering TRACKING restarts the tracker and the path."""

@@ -7,11 +7,14 @@ docs/ARCHITECTURE.md, decoded by ``neurotrack status``), and a change of state
 when longer than 50 characters, with the severity the safety layer gave the change
 (``Severity``: ERROR for an abort or a failure, WARNING for a fault that stopped the
 rover, NOTICE for a mission complete or cleared, INFO for normal progress). An
-unknown quantity (no pose yet, no mission) is sent as NaN: a NAMED_VALUE_FLOAT has
-no "absent", and a stale number would lie.
-A daemon that has lost its vehicle (no status for ``safety.vehicle_timeout_s``)
-publishes none of what it knew about it: mode, armed, position, speed, current
-item and progress go out unknown (:meth:`StatusSnapshot.without_vehicle`).
+unknown quantity (no pose yet, no mission) is not sent in that batch: a
+NAMED_VALUE_FLOAT has no "absent", NaN breaks a ground station's plots and
+readouts, and a stale number would lie. NT_STATE and NT_ENGAGED are in every
+batch, NT_ENGAGED last (so a reader knows a batch has ended and which values it
+lacked). A daemon that has lost its vehicle (no status for
+``safety.vehicle_timeout_s``) publishes none of what it knew about it: mode,
+armed, position, speed, current item and progress are left out
+(:meth:`StatusSnapshot.without_vehicle`).
 
     NT_STATE    0 idle, 1 tracking, 2 stopping, 3 holding, 4 waiting (for the autopilot)
     NT_XTRACK   cross-track error [m]          NT_POSERR  position error [m]
@@ -127,16 +130,11 @@ class TelemetryLink(Protocol):
     def send(self, msg: Any) -> None: ...
 
 
-def _opt(value: float | None) -> float:
-    return math.nan if value is None else float(value)
-
-
-def _flag(value: bool | None) -> float:
-    return math.nan if value is None else float(value)
-
-
 def snapshot_values(snapshot: StatusSnapshot) -> list[tuple[str, float]]:
     """The (name, value) pairs published for a snapshot, in :data:`NAMES` order.
+
+    A value that is unknown (None) is left out, and so is one that is not finite:
+    NaN is never sent. NT_STATE and NT_ENGAGED are always there, NT_ENGAGED last.
 
     Raises:
         ValueError: the state is not one of :data:`STATE_CODES`.
@@ -145,25 +143,28 @@ def snapshot_values(snapshot: StatusSnapshot) -> list[tuple[str, float]]:
         raise ValueError(
             f"telemetry: unknown state {snapshot.state!r}; valid: {', '.join(STATE_CODES)}"
         )
-    return [
+    armed = None if snapshot.armed is None else float(snapshot.armed)
+    pairs: list[tuple[str, float | None]] = [
         ("NT_STATE", float(STATE_CODES[snapshot.state])),
-        ("NT_XTRACK", _opt(snapshot.cross_track_m)),
-        ("NT_POSERR", _opt(snapshot.pos_error_m)),
-        ("NT_RATE", float(snapshot.rate_hz)),
+        ("NT_XTRACK", snapshot.cross_track_m),
+        ("NT_POSERR", snapshot.pos_error_m),
+        ("NT_RATE", snapshot.rate_hz),
         ("NT_MISSED", float(snapshot.missed_ticks)),
         ("NT_REJECT", float(snapshot.rejected_poses)),
-        ("NT_WP", _opt(snapshot.waypoint_index)),
-        ("NT_PAGE", _opt(snapshot.pose_age_s)),
-        ("NT_PROG", _opt(snapshot.progress)),
-        ("NT_MODE", _opt(snapshot.mode)),
-        ("NT_ARMED", _flag(snapshot.armed)),
-        ("NT_VAGE", _opt(snapshot.vehicle_age_s)),
-        ("NT_X", _opt(snapshot.x_m)),
-        ("NT_Y", _opt(snapshot.y_m)),
-        ("NT_SPEED", _opt(snapshot.speed_mps)),
-        ("NT_VCMD", _opt(snapshot.command_speed_mps)),
+        ("NT_WP", None if snapshot.waypoint_index is None else float(snapshot.waypoint_index)),
+        ("NT_PAGE", snapshot.pose_age_s),
+        ("NT_PROG", snapshot.progress),
+        ("NT_MODE", None if snapshot.mode is None else float(snapshot.mode)),
+        ("NT_ARMED", armed),
+        ("NT_VAGE", snapshot.vehicle_age_s),
+        ("NT_X", snapshot.x_m),
+        ("NT_Y", snapshot.y_m),
+        ("NT_SPEED", snapshot.speed_mps),
+        ("NT_VCMD", snapshot.command_speed_mps),
         ("NT_ENGAGED", 1.0 if snapshot.engaged else 0.0),
     ]
+    return [(name, float(value)) for name, value in pairs
+            if value is not None and math.isfinite(value)]
 
 
 def state_text(snapshot: StatusSnapshot) -> str:

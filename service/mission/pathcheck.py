@@ -71,7 +71,8 @@ def path_problem(mission: Mission, limits: PathLimits,
     if _distinct(points) < 2:
         return None  # one place to go: the path is the rover's leg to it
     try:
-        nodes = path_nodes(points, limits, mission.waypoint_options)
+        nodes = path_nodes(points, limits, mission.waypoint_options,
+                           [f"item {seq}" for seq in mission.waypoint_seqs])
     except ValueError as exc:
         return RESULT_INVALID, f"path cannot be built: {exc}"
     if nodes > budget:

@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 from neurotrack.service.mavlink.link import MavlinkLink
-from neurotrack.service.mavlink.telemetry import NAMES, StatusSnapshot, Telemetry
+from neurotrack.service.mavlink.telemetry import StatusSnapshot, Telemetry, snapshot_values
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -35,13 +35,14 @@ async def test_telemetry_reaches_a_ground_station_over_udp_from_1_191() -> None:
             await asyncio.sleep(0.005)
         Telemetry([link]).publish(TRACKING, now=1.0)
         got: dict[str, Any] = {}
-        while len(got) < len(NAMES) and time.monotonic() < deadline:
+        sent = {name for name, _ in snapshot_values(TRACKING)}  # (unknown ones are left out)
+        while len(got) < len(sent) and time.monotonic() < deadline:
             msg = gcs.recv_msg()
             if msg is None:
                 await asyncio.sleep(0.01)
             elif msg.get_type() == "NAMED_VALUE_FLOAT":
                 got[msg.name] = msg
-        assert set(got) == set(NAMES)
+        assert set(got) == sent
         assert {(m.get_srcSystem(), m.get_srcComponent()) for m in got.values()} == {(1, 191)}
         assert got["NT_XTRACK"].value == pytest.approx(0.25)
     finally:

@@ -80,7 +80,7 @@ def test_a_mission_whose_path_reverses_on_itself_is_refused_as_invalid(tmp_path:
     rig.upload(Client(), [(0.0, 0.0), (0.0, 10.0), (0.1, 0.0)])  # NED: out and back
     assert acks(rig.link) == [RESULT_INVALID]
     assert "path cannot be built" in texts(rig.link)
-    assert "waypoint 1" in texts(rig.link)
+    assert "at item 1," in texts(rig.link)  # the seq, as ground stations count
     assert rig.store.load() is None
 
 

@@ -169,3 +169,11 @@ def test_a_rejected_item_raises_with_its_result_from_build_mission() -> None:
     with pytest.raises(MissionRejectedError) as info:
         build_mission([wp(0, 0, 0), wp(1, 0, 1, hold=-2.0)], None, 1e4)
     assert info.value.result == mav.MAV_MISSION_INVALID_PARAM1
+
+
+def test_a_path_error_names_the_item_by_its_seq_as_ground_stations_count() -> None:
+    home = MissionItem(0, mav.MAV_FRAME_GLOBAL, WP, -35.36, 149.16, 584.0)
+    reversal = [home, wp(1, 0, 0), speed(2, 0.5), wp(3, 0, 10), wp(4, 0.5, 0)]
+    problem = path_problem(build_mission(reversal, None, 1e4), LIMITS)
+    assert problem is not None
+    assert "at item 3," in problem[1]  # the seq, not the waypoint's index (1)

@@ -173,6 +173,16 @@ def test_an_undrivable_mission_built_off_the_tick_stops_and_says_why() -> None:
     assert "not drivable" in (rig.control.reason or "")
 
 
+def test_an_undrivable_path_names_the_item_by_its_mission_seq() -> None:
+    rig = Rig()
+    # seq 0 home, 1 DO_CHANGE_SPEED, 2 and 4 waypoints: the reversal is at item 2
+    rig.control.set_mission([(5.0, 0.0), (0.0, 0.01)], 0, seqs=(2, 4))
+    rig.tick()
+    assert not rig.build_pending()
+    rig.tick()
+    assert "at item 2," in (rig.control.reason or "")
+
+
 def test_a_takeover_built_while_the_rover_drove_on_starts_the_reference_at_the_rover() -> None:
     rig = Rig()
     rig.control.set_mission(_zigzag(20), 0)

@@ -83,8 +83,9 @@ def test_a_lost_vehicle_is_stale_and_shows_no_item_progress_or_position() -> Non
     telemetry.publish(TRACKING, now=0.0)
     lost = dataclasses.replace(TRACKING.without_vehicle(), state="idle", engaged=False,
                                reason="vehicle silent for more than 3 s", vehicle_age_s=3.1)
-    telemetry.publish(lost, now=0.5)
-    view = status.view(0.6)
+    telemetry.publish(lost, now=0.5)  # what is unknown is left out of the batches, and a
+    telemetry.publish(lost, now=1.0)  # value missing from two batches is forgotten
+    view = status.view(1.1)
     assert view["vehicle_stale"] is True
     assert (view["current_item"], view["progress"], view["x_m"], view["mode"]) == (
         None, None, None, None)

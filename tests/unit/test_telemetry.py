@@ -77,7 +77,7 @@ def test_a_lost_vehicle_leaves_nothing_known_only_from_it() -> None:
     values = dict(snapshot_values(TRACKING.without_vehicle()))
     for name in ("NT_XTRACK", "NT_POSERR", "NT_WP", "NT_PROG", "NT_MODE", "NT_ARMED",
                  "NT_X", "NT_Y", "NT_SPEED"):
-        assert math.isnan(values[name]), name
+        assert name not in values, name
     # what the daemon knows of itself stays: its loop, its counters, how long it has waited
     assert values["NT_RATE"] == pytest.approx(49.5)
     assert values["NT_VAGE"] == pytest.approx(0.3)
@@ -120,15 +120,18 @@ def test_requests_for_other_messages_or_other_components_are_left_alone() -> Non
     assert link.messages == []
 
 
-def test_unknown_quantities_go_out_as_nan_not_as_a_stale_number() -> None:
+def test_unknown_quantities_are_not_sent_never_nan_nor_a_stale_number() -> None:
     snapshot = dataclasses.replace(
         TRACKING, state="idle", cross_track_m=None, pos_error_m=None, waypoint_index=None,
-        pose_age_s=None, progress=None, engaged=False,
+        pose_age_s=None, progress=None, engaged=False, rate_hz=math.nan,
     )
-    values = dict(snapshot_values(snapshot))
-    assert all(math.isnan(values[n]) for n in ("NT_XTRACK", "NT_POSERR", "NT_WP", "NT_PAGE"))
-    assert math.isnan(values["NT_PROG"])
+    pairs = snapshot_values(snapshot)
+    values = dict(pairs)
+    for name in ("NT_XTRACK", "NT_POSERR", "NT_WP", "NT_PAGE", "NT_PROG", "NT_RATE"):
+        assert name not in values, name
+    assert all(math.isfinite(v) for _, v in pairs)
     assert (values["NT_STATE"], values["NT_ENGAGED"]) == (0.0, 0.0)
+    assert pairs[-1][0] == "NT_ENGAGED"  # still ends the batch
 
 
 def test_values_are_rate_limited_to_the_configured_rate() -> None:
