@@ -243,8 +243,16 @@ def _check_range(value: object, meta: Mapping[str, Any]) -> str | None:
                             ("ge", value >= (meta.get("ge") or 0), ">="),
                             ("le", value <= (meta.get("le") or 0), "<=")):
         if meta.get(bound) is not None and not ok:
-            return f"must be {text} {meta[bound]:g}{unit}, got {value:g}"
+            return f"must be {text} {meta[bound]:g}{unit}, got {_shown(value)}"
     return None
+
+
+def _shown(value: int | float) -> str:
+    """A number for a message: ``:g``, or clipped if it is an integer past float range."""
+    try:
+        return f"{value:g}"
+    except OverflowError:
+        return clip(value)
 
 
 def _build_section(name: str, raw: object, problems: list[ConfigProblem]) -> Any:

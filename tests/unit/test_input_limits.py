@@ -86,6 +86,7 @@ def test_clip_is_bounded_for_huge_deep_and_self_referencing_values() -> None:
 @pytest.mark.parametrize(("text", "match"), [
     ("loop:\n  rate_hz: " + "9" * 400 + "\n", "must be a finite number"),
     ("loop:\n  rate_hz: " + "9" * 5000 + "\n", "cannot be read"),
+    ("link:\n  system_id: " + "9" * 400 + "\n", "must be <= 255"),  # found by the fuzzer
     ("loop: " + "[" * 3000 + "]" * 3000 + "\n", "nest"),
     (LAUGHS, "values"),
     ("a: &a [x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\n"
