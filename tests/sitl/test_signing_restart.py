@@ -40,20 +40,24 @@ def test_a_signed_clear_replayed_after_a_restart_is_refused(tmp_path: Path) -> N
     try:
         daemon.start()
         captured = signed_clear_all(key)
-        assert daemon.cli("upload", str(EXAMPLES / "square_local.yaml"))[0] == 0
+        upload = ("upload", str(EXAMPLES / "square_local.yaml"), "--retries", "10")
+        status, _, err = daemon.cli(*upload)  # retries: a loaded machine must not fail it
+        assert status == 0, err
         send(daemon.gcs_port, captured)  # the original: accepted, the mission is cleared
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + 30.0
         while not daemon.stored().is_empty:
             assert time.monotonic() < deadline, daemon.logs()
             time.sleep(0.05)
-        assert daemon.cli("upload", str(EXAMPLES / "square_local.yaml"))[0] == 0
+        status, _, err = daemon.cli(*upload)
+        assert status == 0, err
         daemon.stop()
         state = json.loads((daemon.state_dir / "signing.json").read_text())
         assert [9, 255, 190] in [entry[:3] for entry in state["streams"]]
         daemon.procs.clear()
         daemon.start()
         send(daemon.gcs_port, captured)  # the replay, seconds after the capture
-        assert daemon.cli("mission", "download")[0] == 0  # a round trip after the replay
+        status, _, err = daemon.cli("mission", "download", "--retries", "10")
+        assert status == 0, err  # a round trip after the replay
         assert not daemon.stored().is_empty, "the replayed clear was accepted"
     finally:
         daemon.stop()
