@@ -20,6 +20,9 @@ from dataclasses import dataclass, field
 
 CHUNK_LEN = 50  # characters in one STATUSTEXT.text
 MAX_CHUNKS = 64  # a sender cannot make us hold more than this per text
+#: Unfinished texts held at once; a new one beyond this drops the oldest (counted in
+#: ``dropped``): chunked texts under ever new ids from many sources cannot fill memory.
+MAX_PENDING = 64
 GAP = "..."
 
 
@@ -65,6 +68,7 @@ class StatustextAssembler:
             raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
         self.timeout_s = timeout_s
         self._partials: dict[tuple[int, int, int], _Partial] = {}
+        self.dropped = 0  # unfinished texts dropped to stay within MAX_PENDING
 
     def add(
         self,
@@ -95,6 +99,10 @@ class StatustextAssembler:
         if partial is None or chunk_seq in partial.chunks:
             # a new text, or the same id reused for the next text: start over
             partial = _Partial(severity, now)
+            self._partials.pop(key, None)
+            while len(self._partials) >= MAX_PENDING:
+                del self._partials[next(iter(self._partials))]
+                self.dropped += 1
             self._partials[key] = partial
         partial.chunks[chunk_seq] = chunk
         if len(chunk) < CHUNK_LEN or len(partial.chunks) >= MAX_CHUNKS:

@@ -77,3 +77,20 @@ def test_a_sender_cannot_make_a_text_grow_without_bound() -> None:
 def test_a_bad_timeout_is_refused(timeout_s: float) -> None:
     with pytest.raises(ValueError, match="timeout_s"):
         StatustextAssembler(timeout_s=timeout_s)
+
+
+def test_unfinished_texts_under_ever_new_ids_cannot_fill_memory() -> None:
+    # A stranger's flood: first chunks (50 bytes, so never final) under 10 000 ids
+    # from many sources, faster than the timeout releases them.
+    from neurotrack.service.mavlink.statustext import MAX_PENDING
+
+    assembler = StatustextAssembler()
+    for n in range(10_000):
+        assert assembler.add((200, n % 256), 6, b"x" * 50, 1 + n % 65535, 0, now=0.0) is None
+    assert assembler.pending == MAX_PENDING
+    assert assembler.dropped == 10_000 - MAX_PENDING
+    # A real chunked text still assembles.
+    assert assembler.add((1, 1), 6, b"a" * 50, 7, 0, now=0.0) is None
+    text = assembler.add((1, 1), 6, b"end", 7, 1, now=0.0)
+    assert text is not None
+    assert text.text == "a" * 50 + "end"
