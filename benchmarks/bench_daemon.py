@@ -111,15 +111,15 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
 
 
-def _store_mission(state_dir: Path) -> None:
-    sys.path.insert(0, str(ROOT))
-    from neurotrack.service.mission.model import build_mission
-    from neurotrack.service.mission.protocol import MissionItem
-    from neurotrack.service.mission.store import MissionStore
-
-    items = [MissionItem(seq=i, frame=1, command=16, x=north, y=east)
-             for i, (east, north) in enumerate(MISSION)]
-    MissionStore(state_dir / "mission.json").save(build_mission(items, None, 1e4))
+def _upload_mission(work: Path, gcs_port: int) -> None:
+    """Upload MISSION to the daemon as an operator does (a stored mission is never driven
+    by a restarted daemon until the operator engages: the engage and restart rules)."""
+    path = work / "mission.yaml"
+    path.write_text("frame: local\nwaypoints:\n" + "".join(
+        f"  - {{x: {x}, y: {y}}}\n" for x, y in MISSION))
+    subprocess.run([sys.executable, "-m", "neurotrack", "upload", str(path), "--to",
+                    f"udpout:127.0.0.1:{gcs_port}"], cwd=ROOT, check=True, timeout=60,
+                   capture_output=True)
 
 
 def _spawn(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -161,12 +161,12 @@ def measure_daemon(rate_hz: float, duration_s: float, work: Path) -> Result:
     """Run sim + daemon in real time; measure the daemon over ``duration_s``."""
     state = work / f"state-{rate_hz:g}"
     state.mkdir(parents=True)
-    _store_mission(state)
-    port = _free_port()
-    daemon = _spawn(["run", "--link", f"udpin:127.0.0.1:{port}", "--gcs", "none",
-                     "--rate", f"{rate_hz:g}", "--state-dir", str(state), "--auto-engage",
-                     "--log-level", "warning"], work / f"daemon-{rate_hz:g}.log")
-    time.sleep(1.0)
+    port, gcs_port = _free_port(), _free_port()
+    daemon = _spawn(["run", "--link", f"udpin:127.0.0.1:{port}", "--gcs",
+                     f"udpin:127.0.0.1:{gcs_port}", "--rate", f"{rate_hz:g}", "--state-dir",
+                     str(state), "--auto-engage", "--log-level", "warning"],
+                    work / f"daemon-{rate_hz:g}.log")
+    _upload_mission(work, gcs_port)
     sim = _spawn(["sim", "--mavlink", f"udpout:127.0.0.1:{port}"], work / f"sim-{rate_hz:g}.log")
     try:
         _wait_tracking(state, daemon)

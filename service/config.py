@@ -136,6 +136,16 @@ class SafetyConfig:
     vehicle_timeout_s: float = _opt(3.0, gt=0.0, le=30.0, unit="s")
 
 
+ON_START = ("hold", "resume", "restart")
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """What a (re)started daemon does with the mission it finds (the restart rules)."""
+
+    on_start: str = "hold"  # hold | resume | restart (service/control/engagement.py)
+
+
 @dataclass(frozen=True)
 class StorageConfig:
     """Where the mission store and run logs live."""
@@ -166,6 +176,7 @@ class Config:
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     path: PathConfig = field(default_factory=PathConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    mission: MissionConfig = field(default_factory=MissionConfig)
     storage: StorageConfig = field(default_factory=StorageConfig)
     signing_key: bytes | None = None  # read from link.signing_key_path at load
 
@@ -185,7 +196,7 @@ class Config:
 SECTIONS: dict[str, type[Any]] = {
     "link": LinkConfig, "can": CanConfig, "loop": LoopConfig, "controller": ControllerConfig,
     "limits": LimitsConfig, "path": PathConfig, "safety": SafetyConfig,
-    "storage": StorageConfig,
+    "mission": MissionConfig, "storage": StorageConfig,
 }
 LOG_LEVELS = ("debug", "info", "warning", "error")
 
@@ -370,6 +381,9 @@ def _check_cross(config: Config, urls: list[LinkUrl], problems: list[ConfigProbl
         problems.append(ConfigProblem("safety.pose_timeout_s", (
             f"must cover at least two control periods ({2.0 / config.loop.rate_hz:g} s), "
             f"got {config.safety.pose_timeout_s:g}")))
+    if config.mission.on_start not in ON_START:
+        problems.append(ConfigProblem("mission.on_start", (
+            f"must be one of {', '.join(ON_START)}, got {config.mission.on_start!r}")))
     if config.storage.log_level not in LOG_LEVELS:
         problems.append(ConfigProblem("storage.log_level", (
             f"must be one of {', '.join(LOG_LEVELS)}, got {config.storage.log_level!r}")))

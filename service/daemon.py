@@ -31,7 +31,7 @@ import contextlib
 import logging
 import math
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -43,9 +43,10 @@ from neurotrack.rover import RoverLimits
 from neurotrack.waypoints import PathLimits, WaypointPath
 
 from .config import Config
+from .control.engagement import Engagement, MissionOrigin, OnStart
 from .control.limits import CommandLimiter
 from .control.reference import MissionReference, PathRequest
-from .control.safety import PoseGate, SafetyMonitor, SafetyParams, Severity, State
+from .control.safety import PoseGate, SafetyMonitor, SafetyParams, Severity, State, StopReason
 from .control.scheduler import LoopStats, TickTiming, run_fixed_rate
 from .control.tick import ControlLoop, ControlSurface, TickRecord
 from .errors import InitializationError
@@ -57,10 +58,12 @@ from .mavlink.telemetry import StatusSnapshot, Telemetry
 from .mavlink.transport import MavlinkTransport
 from .mission.model import Mission
 from .mission.pathcheck import path_problem
+from .mission.progress import Progress, ProgressStore, mission_fingerprint
 from .mission.server import MissionServer
 from .mission.store import MissionStore, MissionStoreError
 from .notify import Notifier
 from .runlog import RunLog, run_log_path
+from .statefiles import LatestWriter
 from .transports.base import (
     GlobalOrigin,
     LinkNotice,
@@ -129,8 +132,10 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
     # whichever is longer, and always well before it is stale.
     hold_after_s = min(max(3.0 / config.loop.rate_hz, 2.5 / config.link.stream_rate_hz),
                        0.5 * safety.pose_timeout_s)
+    engagement = Engagement(OnStart(config.mission.on_start), config.link.auto_engage,
+                            has_modes=config.link_url.kind != "can")
     return ControlLoop(
-        poses=PoseGate(params), safety=SafetyMonitor(params, awaited_text(config)),
+        poses=PoseGate(params), safety=SafetyMonitor(params, awaited_text(config), engagement),
         reference=MissionReference(path_limits, path.max_lead_m, defer_builds=defer_builds),
         tracker=tracker, limiter=CommandLimiter(rover_limits), hold_after_s=hold_after_s)
 
@@ -183,6 +188,12 @@ class Daemon:
         # off the event loop: ~90 ms for 2000 items would cost ticks.
         self._checker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mission-check")
         self._link_problem: str | None = None
+        self._files = ThreadPoolExecutor(max_workers=1, thread_name_prefix="state-files")
+        self.progress_store = ProgressStore(config.storage.state_dir / "progress.json")
+        self._progress_writer = LatestWriter(self.progress_store.save, self._files)
+        self._fingerprint = mission_fingerprint(())
+        self._mission_len = 0
+        self._progress_wp: int | None = None
 
     # ----------------------------------------------------------------- setup
 
@@ -203,28 +214,54 @@ class Daemon:
             raise InitializationError(f"stored mission is unusable: {exc}") from exc
         current = server.current
         if current is not None and not current.is_empty:
-            self._load_mission(current)
-            _log.info("event=mission_reloaded waypoints=%d start_seq=%d path=%s",
-                      len(current.waypoints_enu), current.start_seq,
-                      self.config.storage.mission_path)
+            self._reload(current)
         return server
 
-    def _load_mission(self, mission: Mission) -> None:
-        """Hand a mission to the loop and to the progress report (empty = cleared)."""
+    def _reload(self, mission: Mission) -> None:
+        """The mission found at start-up, under ``mission.on_start`` (the restart rules)."""
+        waypoints, on_start = mission.waypoints_enu, OnStart(self.config.mission.on_start)
+        start, rejoin = mission.start_index, False
+        if on_start is OnStart.RESTART:
+            start = 0
+        elif on_start is OnStart.RESUME:
+            resumed = self.progress_store.resume_index(waypoints)
+            start, rejoin = (start, False) if resumed is None else (resumed, True)
+        self._load_mission(mission, MissionOrigin.STORED, start, rejoin)
+        self._progress_wp = start
+        _log.info("event=mission_reloaded waypoints=%d start_seq=%d start=%d on_start=%s "
+                  "path=%s", len(waypoints), mission.start_seq, start, on_start.value,
+                  self.config.storage.mission_path)
+
+    def _load_mission(self, mission: Mission, origin: MissionOrigin = MissionOrigin.COMMANDED,
+                      start: int | None = None, rejoin: bool = False) -> bool:
+        """Hand a mission to the loop and to the progress report (empty = cleared).
+
+        Args:
+            mission: the mission.
+            origin: found at start-up, or commanded since (the restart rules).
+            start: the waypoint to start from (default: the mission's current item).
+            rejoin: rejoin the leg ending at ``start`` at its nearest point (a resume).
+
+        Returns:
+            True if auto_engage should engage the vehicle now.
+        """
+        start = mission.start_index if start is None else start
         if mission.is_empty:
-            self.control.set_mission((), 0, (), ())
+            want = self.control.set_mission((), 0, (), (), origin)
             self._mission_seqs = ()
             self._mission_view = MissionView()
         else:
             options = mission.waypoint_options
-            self.control.set_mission(mission.waypoints_enu, mission.start_index, options,
-                                     mission.waypoint_seqs)
+            want = self.control.set_mission(mission.waypoints_enu, start, options,
+                                            mission.waypoint_seqs, origin, rejoin)
             self._mission_seqs = mission.waypoint_seqs
             self._mission_view = MissionView(len(mission.items), mission.waypoint_seqs,
-                                             mission.start_index,
-                                             tuple(o.hold_s for o in options))
+                                             start, tuple(o.hold_s for o in options))
         if self.progress is not None:
             self.progress.set_mission(self._mission_view)
+        waypoints = () if mission.is_empty else mission.waypoints_enu
+        self._fingerprint, self._mission_len = mission_fingerprint(waypoints), len(waypoints)
+        return want
 
     def _gcs_link(self) -> MavlinkLink:
         url = self.config.gcs_link_url
@@ -286,6 +323,7 @@ class Daemon:
             self.runlog.close()
         self._save_signing()
         self._checker.shutdown(wait=False, cancel_futures=True)
+        self._files.shutdown(wait=True)  # a state file being written is finished first
         self.notifier.close()
 
     # ----------------------------------------------------------------- running
@@ -305,9 +343,7 @@ class Daemon:
             self.notifier.ready(self._status_text())
             _log.info("event=ready rate_hz=%g controller=%s", self.config.loop.rate_hz,
                       self.config.controller.type)
-            self.ready.set()
-            if self.config.link.auto_engage:
-                self._engage_wanted.set()
+            self.ready.set()  # (auto_engage never acts at start-up: the restart rules)
             await self._run_tasks(stop)
             return 0
         finally:
@@ -373,14 +409,15 @@ class Daemon:
         reboots = self.transport.counters.extra.get("autopilot_reboots", 0)
         # A reboot: the vehicle's boot clock went back, or it went quiet for more than
         # a heartbeat and came back disarmed (a pilot's mode change keeps it armed).
-        if reboots != self._reboots_seen or (gap_s > REBOOT_GAP_S and not status.armed):
+        rebooted = reboots != self._reboots_seen or (gap_s > REBOOT_GAP_S and not status.armed)
+        if rebooted:
             _log.warning("event=vehicle_rebooted silent_s=%.1f mode=%s armed=%d", gap_s,
                          status.mode_name, status.armed)
-            self._engage_wanted.set()  # auto_engage may engage again after a reboot
         self._reboots_seen = reboots
         self._last_vehicle_s = status.stamp_s
         self._vehicle = status  # telemetry only; safety keeps its own
-        self.control.on_vehicle(status)
+        if self.control.on_vehicle(status, rebooted):
+            self._engage_wanted.set()  # auto_engage: the reboot ended an engagement in force
 
     def _on_mavlink(self, msg: MavMessage, link: MavlinkLink) -> None:
         if self.missions is not None:
@@ -389,12 +426,27 @@ class Daemon:
             self.telemetry.handle(msg, link)
 
     def _on_mission(self, mission: Mission) -> None:
-        self._load_mission(mission)
         waypoints = () if mission.is_empty else mission.waypoints_enu
+        want_engage = self._load_mission(mission)
+        self._progress_wp = None  # a new mission: its progress is written whatever it was
+        self._save_progress(mission.start_index)
         _log.info("event=mission_loaded waypoints=%d start_seq=%d state=%s", len(waypoints),
                   mission.start_seq, self.control.state.name.lower())
-        if waypoints:
+        if want_engage:
             self._engage_wanted.set()
+
+    def _save_progress(self, waypoint: int) -> None:
+        """Remember the waypoint being driven to (for mission.on_start: resume), off the loop."""
+        if waypoint == self._progress_wp:
+            return
+        self._progress_wp = waypoint
+        future = self._progress_writer.submit(Progress(self._fingerprint, waypoint))
+        future.add_done_callback(self._progress_saved)
+
+    def _progress_saved(self, future: Future[None]) -> None:
+        error = future.exception()  # (called in the writer's thread: only log)
+        if error is not None:
+            self._limited.log(logging.ERROR, "progress_save_failed", "error=%r", str(error))
 
     def _save_signing(self, data: dict[str, Any] | None = None) -> None:
         window = self.replay_window
@@ -488,6 +540,10 @@ class Daemon:
             _log.log(SEVERITY_LEVEL.get(tr.severity, logging.INFO),
                      "event=state old=%s new=%s reason=%r", tr.old.name.lower(),
                      tr.new.name.lower(), tr.reason)
+            if tr.reason == StopReason.MISSION_DONE.value:
+                self._save_progress(self._mission_len)
+        if record.state == "tracking" and record.waypoint_index is not None:
+            self._save_progress(record.waypoint_index)
         if timing.missed:
             self._limited.log(logging.WARNING, "overrun", "missed=%d total=%d", timing.missed,
                               self.stats.missed)

@@ -125,6 +125,7 @@ class MissionReference:
         self._active: _ActivePath | None = None
         self._generation = 0
         self._awaited: PathRequest | None = None  # the request whose path is awaited
+        self._rejoin = False  # the next start from rest rejoins the current leg
         self._claimed = False
         self.path_builds = 0  # paths built (at once) or requested (deferred)
         self.path_errors = 0
@@ -176,7 +177,8 @@ class MissionReference:
     def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int,
                     keep_driving: bool,
                     options: Sequence[WaypointOptions] | None = None,
-                    seqs: Sequence[int] | None = None) -> bool:
+                    seqs: Sequence[int] | None = None,
+                    rejoin: bool = False) -> bool:
         """Load a mission (empty = cleared); returns True if it has a waypoint to drive to.
 
         Args:
@@ -187,6 +189,9 @@ class MissionReference:
             options: one per waypoint (holds, acceptance radii, leg speeds); None: none.
             seqs: the mission seq of each waypoint, to name them in errors ("item 3");
                 None: they are named by their index.
+            rejoin: the first start from rest rejoins the leg that ends at
+                ``start_index`` at its nearest point to the rover (a resumed mission,
+                ``mission.on_start: resume``), instead of heading straight for it.
 
         Raises:
             ValueError: ``options`` or ``seqs`` do not match the waypoints one for one.
@@ -200,6 +205,7 @@ class MissionReference:
         self.seqs = None if seqs is None else tuple(seqs)
         self.waypoints = tuple((float(x), float(y)) for x, y in waypoints_enu)
         self._start = min(max(start_index, 0), len(self.waypoints))
+        self._rejoin = rejoin
         has = self._start < len(self.waypoints)
         if not (has and keep_driving):
             self._active = None
@@ -216,10 +222,31 @@ class MissionReference:
             current.governor.reset_from(pose)
             return None
         self._start = self._first_ahead()
-        failure = self._submit(pose, 0.0, self.waypoints[self._start:], self._start)
+        points, first_wp = self._from_rest(pose)
+        failure = self._submit(pose, 0.0, points, first_wp,
+                               rejoin_point=len(points) > len(self.waypoints) - self._start)
         if self.defer_builds:
             self._active = None  # from rest: zero until the new path is installed
         return failure
+
+    def _from_rest(self, pose: Pose) -> tuple[tuple[tuple[float, float], ...], int]:
+        """The points of a path from rest (after the rover's position) and its first_wp.
+
+        Normally the waypoints still ahead. Rejoining (once, for a resumed mission):
+        the nearest point of the leg that ends at the first of them comes first, unless
+        the rover is on that leg already or past its end.
+        """
+        ahead = self.waypoints[self._start:]
+        rejoin, self._rejoin = self._rejoin, False
+        if not rejoin or not ahead or self._start == 0:
+            return ahead, self._start
+        near = nearest_on_segment((pose.x, pose.y), self.waypoints[self._start - 1], ahead[0])
+        tolerance = self.path_limits.arrival_tolerance_m
+        if (math.hypot(near[0] - pose.x, near[1] - pose.y) <= tolerance
+                or math.hypot(near[0] - ahead[0][0], near[1] - ahead[0][1]) <= tolerance):
+            return ahead, self._start
+        # The rejoin point stands in for the leg's first waypoint (index start - 1).
+        return (near, *ahead), self._start - 1
 
     def take_over(self, pose: Pose, speed_mps: float) -> ValueError | None:
         """While tracking: a path for this mission from the rover, at its speed, if none is
@@ -319,16 +346,27 @@ class MissionReference:
         return len(self.waypoints) if index is None else index
 
     def _submit(self, pose: Pose, start_speed_mps: float,
-                points: Sequence[tuple[float, float]], first_wp: int) -> ValueError | None:
-        """Build the path from ``pose`` through ``points`` now, or file the request."""
+                points: Sequence[tuple[float, float]], first_wp: int,
+                rejoin_point: bool = False) -> ValueError | None:
+        """Build the path from ``pose`` through ``points`` now, or file the request.
+
+        ``rejoin_point``: ``points[0]`` is a rejoin point standing in for waypoint
+        ``first_wp`` (it asks for nothing: no hold, no radius of that waypoint's).
+        """
         self._generation += 1
         options = labels = None
         if self.options is not None:
-            ahead = self.options[first_wp : first_wp + len(points)]
-            options = (WaypointOptions(), *ahead)
+            skip = 1 if rejoin_point else 0
+            ahead = self.options[first_wp + skip : first_wp + len(points)]
+            options = (WaypointOptions(),) * (1 + skip) + ahead
         if self.seqs is not None:
             named = self.seqs[first_wp : first_wp + len(points)]
-            labels = ("the rover's position", *(f"item {seq}" for seq in named))
+            if rejoin_point:  # it stands in for the leg's start, but is not that item
+                named = self.seqs[first_wp + 1 : first_wp + len(points)]
+                labels = ("the rover's position", "the rejoin point",
+                          *(f"item {seq}" for seq in named))
+            else:
+                labels = ("the rover's position", *(f"item {seq}" for seq in named))
         request = PathRequest(self._generation, ((pose.x, pose.y), *points), self.path_limits,
                               start_speed_mps, pose.theta, pose, first_wp, options, labels)
         self.path_builds += 1
@@ -351,3 +389,15 @@ class MissionReference:
     def _use(self, request: PathRequest, path: WaypointPath) -> None:
         governor = ReferenceGovernor(path, self.max_lead_m)
         self._active = _ActivePath(governor, request.first_wp, self._mission)
+
+
+def nearest_on_segment(point: tuple[float, float], a: tuple[float, float],
+                       b: tuple[float, float]) -> tuple[float, float]:
+    """The point of segment a-b nearest to ``point`` [m]."""
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    length2 = dx * dx + dy * dy
+    if length2 == 0.0:
+        return a
+    u = ((point[0] - a[0]) * dx + (point[1] - a[1]) * dy) / length2
+    u = min(max(u, 0.0), 1.0)
+    return a[0] + u * dx, a[1] + u * dy

@@ -51,7 +51,10 @@ Why the limits are what they are:
   recovering but failing; stop and report rather than chase.
 
 Leaving GUIDED (or disarming) drops to IDLE at once, with zero commands; the
-daemon never re-engages on its own unless ``link.auto_engage`` says so.
+daemon never re-engages on its own unless ``link.auto_engage`` says so. A vehicle
+that is GUIDED and armed is driven only under the engage and restart rules
+(:mod:`.engagement`): an engagement begun while this daemon runs, and the stored
+mission as ``mission.on_start`` says; otherwise IDLE, with the rule as the reason.
 
 How a stop ramps (at the rover's acceleration limits) is the command limiter's
 (``limits.py``): the monitor only says STOPPING, and leaves it for HOLDING once the
@@ -65,6 +68,7 @@ import math
 from dataclasses import dataclass
 
 from ..transports.base import PoseSample, VehicleStatus
+from .engagement import Engagement, MissionOrigin
 
 
 class State(enum.IntEnum):
@@ -238,11 +242,15 @@ class SafetyMonitor:
         params: the limits.
         awaited: what WAITING waits for, in words (the daemon: "a HEARTBEAT from
             autopilot 1/1 on udpin:127.0.0.1:14550").
+        engagement: the engage and restart rules (default: MAVLink's, hold at start,
+            no auto_engage).
     """
 
-    def __init__(self, params: SafetyParams, awaited: str = "the vehicle's status") -> None:
+    def __init__(self, params: SafetyParams, awaited: str = "the vehicle's status",
+                 engagement: Engagement | None = None) -> None:
         self.params = params
         self.awaited = awaited
+        self.engagement = engagement if engagement is not None else Engagement()
         self.link_problem: str | None = None
         self.state = State.WAITING
         self.reason: str | None = self._waiting_reason(False)
@@ -258,15 +266,26 @@ class SafetyMonitor:
 
     # ----------------------------------------------------------------- events
 
-    def on_vehicle(self, status: VehicleStatus) -> None:
-        """Record the vehicle's mode and armed state."""
-        self.vehicle = status
+    def on_vehicle(self, status: VehicleStatus, rebooted: bool = False) -> bool:
+        """Record the vehicle's mode and armed state.
 
-    def on_mission(self, has_mission: bool) -> None:
-        """A new mission (True) or a cleared one (False) was loaded."""
+        Returns:
+            True if auto_engage should engage the vehicle now (the engage rules).
+        """
+        self.vehicle = status
+        return self.engagement.on_vehicle(status, rebooted)
+
+    def on_mission(self, has_mission: bool,
+                   origin: MissionOrigin = MissionOrigin.COMMANDED) -> bool:
+        """A new mission (True) or a cleared one (False) was loaded.
+
+        Returns:
+            True if auto_engage should engage the vehicle now (the engage rules).
+        """
         self.has_mission = has_mission
         self.mission_finished = False
         self.finished_by = None
+        return self.engagement.on_mission(origin, has_mission)
 
     def on_link(self, problem: str | None) -> None:
         """The link's last error ("connection refused", "device absent"), None when fine."""
@@ -289,8 +308,8 @@ class SafetyMonitor:
         status = self.vehicle
         return status is None or now - status.stamp_s > self.params.vehicle_timeout_s
 
-    def disengaged_reason(self, now: float) -> str | None:
-        """Why setpoints would not move the rover now (None if engaged)."""
+    def vehicle_reason(self, now: float) -> str | None:
+        """Why the vehicle would not take setpoints now: lost, not GUIDED, disarmed."""
         status = self.vehicle
         if status is None or self.vehicle_lost(now):
             return self._waiting_reason(status is not None)
@@ -299,6 +318,11 @@ class SafetyMonitor:
         if not status.armed:
             return "vehicle disarmed"
         return None
+
+    def disengaged_reason(self, now: float) -> str | None:
+        """Why the daemon may not move the rover now (None if engaged): the vehicle's
+        state, or the engage rules (:mod:`.engagement`)."""
+        return self.vehicle_reason(now) or self.engagement.refusal()
 
     @property
     def engaged(self) -> bool:

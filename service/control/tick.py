@@ -29,6 +29,7 @@ from neurotrack.geometry import Command, DesiredState, Pose, TrackingError, trac
 from neurotrack.waypoints import WaypointOptions, WaypointPath
 
 from ..transports.base import PoseSample, VehicleStatus
+from .engagement import MissionOrigin
 from .limits import CommandLimiter
 from .reference import Install, MissionReference, PathRequest
 from .safety import PoseGate, SafetyMonitor, Severity, State, StopReason, Transition
@@ -100,13 +101,15 @@ class ControlSurface(Protocol):
 
     def on_pose(self, sample: PoseSample) -> str | None: ...
 
-    def on_vehicle(self, status: VehicleStatus) -> None: ...
+    def on_vehicle(self, status: VehicleStatus, rebooted: bool = False) -> bool: ...
 
     def on_link(self, problem: str | None) -> None: ...
 
     def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int,
                     options: Sequence[WaypointOptions] | None = None,
-                    seqs: Sequence[int] | None = None) -> None: ...
+                    seqs: Sequence[int] | None = None,
+                    origin: MissionOrigin = MissionOrigin.COMMANDED,
+                    rejoin: bool = False) -> bool: ...
 
     def engage_reason(self, now: float) -> str | None: ...
 
@@ -183,9 +186,9 @@ class ControlLoop:
             _log.debug("event=pose_rejected reason=%r", rejection)
         return rejection
 
-    def on_vehicle(self, status: VehicleStatus) -> None:
-        """The vehicle's mode and armed state arrived."""
-        self.safety.on_vehicle(status)
+    def on_vehicle(self, status: VehicleStatus, rebooted: bool = False) -> bool:
+        """The vehicle's mode and armed state arrived; True if auto_engage should act now."""
+        return self.safety.on_vehicle(status, rebooted)
 
     def on_link(self, problem: str | None) -> None:
         """The link's last error changed ("connection refused"; None: the link is up)."""
@@ -193,19 +196,31 @@ class ControlLoop:
 
     def set_mission(self, waypoints_enu: Sequence[tuple[float, float]], start_index: int,
                     options: Sequence[WaypointOptions] | None = None,
-                    seqs: Sequence[int] | None = None) -> None:
+                    seqs: Sequence[int] | None = None,
+                    origin: MissionOrigin = MissionOrigin.COMMANDED,
+                    rejoin: bool = False) -> bool:
         """Load a mission (empty = cleared); a running one is taken over without a jump.
 
-        ``options``: one per waypoint (holds, acceptance radii, leg speeds); ``seqs``:
-        each waypoint's mission seq, to name it in errors as ground stations count.
+        Args:
+            waypoints_enu: the waypoints [m, ENU].
+            start_index: the first one to drive to.
+            options: one per waypoint (holds, acceptance radii, leg speeds).
+            seqs: each waypoint's mission seq, to name it in errors as ground stations
+                count.
+            origin: found at start-up (STORED) or commanded since (the restart rules).
+            rejoin: start by rejoining the leg ending at ``start_index`` (a resume).
+
+        Returns:
+            True if auto_engage should engage the vehicle now.
         """
         tracking = self.safety.state is State.TRACKING
-        self.safety.on_mission(self.reference.set_mission(waypoints_enu, start_index, tracking,
-                                                          options, seqs))
+        has = self.reference.set_mission(waypoints_enu, start_index, tracking, options, seqs,
+                                         rejoin)
+        return self.safety.on_mission(has, origin)
 
     def engage_reason(self, now: float) -> str | None:
         """Why the vehicle should be engaged: a mission is loaded and it is not (else None)."""
-        return self.safety.disengaged_reason(now) if self.safety.has_mission else None
+        return self.safety.vehicle_reason(now) if self.safety.has_mission else None
 
     def claim_request(self) -> PathRequest | None:
         """The path request to build off the tick, once (see :mod:`.reference`)."""

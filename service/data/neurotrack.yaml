@@ -34,8 +34,9 @@ link:
   # With a key, unsigned or badly signed messages are dropped and counted.
   signing_key_path: null
   # false: the operator selects GUIDED and arms; the daemon only streams setpoints.
-  # true: the daemon sets GUIDED and arms itself at start-up, after an autopilot
-  # reboot and after a mission upload (never after a pilot's mode change otherwise).
+  # true: the daemon sets GUIDED and arms itself after a mission upload, and after an
+  # autopilot reboot that interrupted a mission it was driving; never at start-up,
+  # and never after a pilot's mode change.
   auto_engage: false
 
 can:
@@ -112,6 +113,16 @@ safety:
   abort_distance_m: 3.0
   # No heartbeat for this long: the vehicle is gone; stop commanding motion.
   vehicle_timeout_s: 3.0
+
+mission:
+  # What a (re)started daemon does with the stored mission. It never moves the rover
+  # until the operator engages after start-up (selects GUIDED, or arms in GUIDED; or a
+  # mission upload with link.auto_engage), even if the vehicle was left GUIDED and armed.
+  # Then: hold = the stored mission waits for a mission command (an upload, or setting
+  # its current item); resume = it continues from the nearest point of the leg it was
+  # on, from rest; restart = it starts again from its first waypoint. (Like ArduPilot's
+  # MIS_RESTART; docs/DAEMON.md, "Engage and restart rules".)
+  on_start: hold
 
 storage:
   # Mission store (mission.json) and run logs (runs/run-<UTC>.csv). Left unset, it

@@ -53,8 +53,9 @@ class FakeRover:
     x: float = 0.0
     y: float = 0.0
     theta: float = 0.0
-    guided: bool = True
+    guided: bool = False  # the operator selects GUIDED once the daemon is up (running())
     armed: bool = True
+    statuses: int = 0
     send_poses: bool = True
     send_heartbeats: bool = True
     pose_offset: tuple[float, float] = (0.0, 0.0)
@@ -82,6 +83,7 @@ class FakeRover:
             if now >= next_status and self.send_heartbeats:
                 self.vehicle.send_status(guided=self.guided, armed=self.armed,
                                          custom_mode=15 if self.guided else 0)
+                self.statuses += 1
                 next_status = now + 0.5
 
 
@@ -89,6 +91,7 @@ def _config(tmp_path: Path, name: str, **overrides: object) -> Config:
     base: dict[str, object] = {
         "link.url": f"memory:{name}", "link.gcs_url": None,
         "storage.state_dir": str(tmp_path / "state"),
+        "mission.on_start": "restart",  # the stored mission is driven once engaged
     }
     base.update(overrides)
     return load_config(None, base)
@@ -125,15 +128,35 @@ class Harness:
 
 
 @contextlib.asynccontextmanager
-async def running(config: Config, name: str) -> AsyncIterator[Harness]:
-    """The daemon and the fake rover running on the loop's clock; stopped on the way out."""
+async def running(config: Config, name: str, *, operator_engages: bool = True,
+                  left_engaged: bool = False, start: Pose | None = None,
+                  ) -> AsyncIterator[Harness]:
+    """The daemon and the fake rover running on the loop's clock; stopped on the way out.
+
+    Args:
+        config: the daemon's.
+        name: the memory channel.
+        operator_engages: select GUIDED once the daemon has seen the vehicle (in MANUAL).
+        left_engaged: the vehicle is GUIDED and armed before the daemon starts (a
+            daemon restarted mid-mission).
+        start: the rover's pose (default the origin, facing east).
+    """
     clock = LoopClock()
-    rover = FakeRover(MemoryVehicle(name, clock))
+    rover = FakeRover(MemoryVehicle(name, clock), guided=left_engaged)
+    if start is not None:
+        rover.x, rover.y, rover.theta = start.x, start.y, start.theta
     daemon = Daemon(config, clock)
     stop, rover_stop = asyncio.Event(), asyncio.Event()
     rover_task = asyncio.create_task(rover.run(clock, rover_stop))
     task = asyncio.create_task(daemon.run(stop))
     try:
+        # The operator engages as the engage rules want it: GUIDED selected once the
+        # daemon is up and has seen the vehicle in another mode.
+        await wait_until(lambda: task.done() or (
+            daemon.ready.is_set() and daemon.control.state is not State.WAITING),
+            10.0, "the daemon sees the vehicle")
+        if operator_engages:
+            rover.guided = True
         yield Harness(daemon, rover, clock, stop, task)
     finally:
         stop.set()

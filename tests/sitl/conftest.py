@@ -6,9 +6,12 @@ them. The daemon is started first and the simulator once the daemon is waiting
 for its heartbeat, so the simulator's clock (which fault times and the
 ground-truth log use) starts with the daemon already listening.
 
-The mission is either written to the daemon's mission store before it starts
-(reloaded at start-up, deterministic timing) or uploaded over the GCS link with
-the missions engineer's client (:mod:`neurotrack.service.mission.client`).
+The mission is uploaded over the GCS link with the project's mission client
+(:mod:`neurotrack.service.mission.client`) once the daemon is up, before the
+simulator starts: with ``--auto-engage`` the daemon engages the vehicle as soon as
+it is heard, so tracking begins a few simulated seconds after the simulator does.
+A mission written to the store before the daemon starts is the restart case: it is
+never driven until the operator engages (the engage and restart rules).
 
 Analysis reads the simulator's ground-truth CSV (one row per physics step) and
 the daemon's run log and stderr once the processes have ended.
@@ -133,9 +136,26 @@ class Sitl:
         return self.daemon_log.read_text() if self.daemon_log.exists() else ""
 
     def store_mission(self, points_enu: Sequence[tuple[float, float]]) -> None:
-        """Write the mission the daemon reloads at start-up."""
+        """Write the mission the daemon reloads at start-up (held, or driven once the
+        operator engages, as mission.on_start says: never driven at start by itself)."""
         mission = build_mission(local_items(points_enu), None, 1e4)
         MissionStore(self.state_dir / "mission.json").save(mission)
+
+    def upload_mission(self, points_enu: Sequence[tuple[float, float]]) -> None:
+        """Upload a mission to the running daemon over its GCS link, as an operator does
+        (with --auto-engage the daemon then engages the vehicle once it is heard)."""
+        from neurotrack.service.mission.client import UploadTransfer, run_transfer
+        from pymavlink import mavutil
+
+        conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{self.gcs_port}",
+                                          source_system=255, source_component=190)
+        try:
+            transfer = UploadTransfer(local_items(points_enu), send=conn.mav.send,
+                                      clock=time.monotonic)
+            outcome = run_transfer(conn, transfer)
+        finally:
+            conn.close()
+        assert outcome.ok, outcome.reason
 
     def _spawn(self, argv: list[str], log: Path) -> subprocess.Popen[bytes]:
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}

@@ -28,10 +28,8 @@ from typing import Any
 
 import pytest
 from neurotrack.service.config import load_config
-from neurotrack.service.mission.model import build_mission
-from neurotrack.service.mission.store import MissionStore
 
-from .conftest import closest_approach_m, local_items, read_runlog, read_truth
+from .conftest import closest_approach_m, read_runlog, read_truth
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
@@ -224,7 +222,9 @@ def test_neurotrack_run_drives_neurotrack_sim_over_udp_multicast(
     namespace: str, tmp_path: Path
 ) -> None:
     state = tmp_path / "state"
-    MissionStore(state / "mission.json").save(build_mission(local_items(MISSION), None, 1e4))
+    mission_file = tmp_path / "mission.yaml"
+    mission_file.write_text("frame: local\nwaypoints:\n" + "".join(
+        f"  - {{x: {x}, y: {y}}}\n" for x, y in MISSION))
     truth_path = tmp_path / "truth.csv"
     url = f"can:udp_multicast:{GROUP}"
     daemon = _neurotrack(
@@ -232,7 +232,10 @@ def test_neurotrack_run_drives_neurotrack_sim_over_udp_multicast(
     )
     sim = None
     try:
-        _wait_text(tmp_path / "daemon.log", "event=opening", daemon, 30.0)
+        _wait_text(tmp_path / "daemon.log", "event=ready", daemon, 30.0)
+        # A CAN rover has no mode to select: the upload is what engages it.
+        upload = _neurotrack(namespace, ["upload", str(mission_file)], tmp_path / "upload.log")
+        assert upload.wait(timeout=60.0) == 0, (tmp_path / "upload.log").read_text()
         sim = _neurotrack(
             namespace,
             ["sim", "--mavlink", "none", "--can-interface", "udp_multicast", "--can-channel",

@@ -20,12 +20,11 @@ from pathlib import Path
 import can
 import pytest
 from neurotrack.service.canbus.transport import CanBusSettings, CanTransport
-from neurotrack.service.config import Config, load_config
+from neurotrack.service.config import load_config
 from neurotrack.service.control.safety import State
 from neurotrack.service.daemon import Daemon
-from neurotrack.service.mission.model import build_mission
+from neurotrack.service.mission.model import Mission, build_mission
 from neurotrack.service.mission.protocol import MissionItem
-from neurotrack.service.mission.store import MissionStore
 from neurotrack.service.transports.base import PoseSample, TransportError, VehicleStatus
 from neurotrack.sim.can_rover import CanRover, open_can_bus
 from neurotrack.sim.faults import Fault, FaultSchedule
@@ -361,12 +360,12 @@ WAYPOINT_TOLERANCE_M = 0.5
 SPEEDUP = 4.0  # as the MAVLink SITL: pose timeouts (0.3 s sim) stay above load hiccups
 
 
-def _store_mission(config: Config, points_enu: list[tuple[float, float]]) -> None:
+def _local_mission(points_enu: list[tuple[float, float]]) -> Mission:
     items = [  # MAV_FRAME_LOCAL_NED (1), NAV_WAYPOINT (16): x north, y east
         MissionItem(seq=i, frame=1, command=16, x=north, y=east)
         for i, (east, north) in enumerate(points_enu)
     ]
-    MissionStore(config.storage.mission_path).save(build_mission(items, None, 1e4))
+    return build_mission(items, None, 1e4)
 
 
 @dataclass
@@ -413,7 +412,6 @@ async def can_sitl(
         "storage.state_dir": str(tmp_path / "state"),
     }
     config = load_config(None, overrides)
-    _store_mission(config, mission)
     plant = make_plant(faults)
     truth: list[StepRecord] = []
     plant.add_listener(truth.append)
@@ -425,6 +423,10 @@ async def can_sitl(
     rover_task = asyncio.create_task(rover.run())
     daemon_task = asyncio.create_task(daemon.run(stop))
     try:
+        # A CAN rover has no mode to select: a mission command engages it (as an upload
+        # over the GCS link would deliver it).
+        await wait_for(lambda: daemon.ready.is_set() or daemon_task.done(), 30.0)
+        daemon._on_mission(_local_mission(mission))
         yield CanSitl(daemon, rover, truth, stop, daemon_task)
     finally:
         stop.set()

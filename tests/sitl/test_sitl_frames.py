@@ -25,8 +25,8 @@ pytestmark = pytest.mark.sitl
 def test_a_turn_in_the_mission_turns_the_true_rover_the_same_way(
         sitl: Sitl, turn: str, corner: tuple[float, float], end: tuple[float, float],
         final_heading: float) -> None:
-    sitl.store_mission([corner, end])
     sitl.start_daemon("--auto-engage")
+    sitl.upload_mission([corner, end])
     sitl.start_sim(duration_s=22.0)
     truth = sitl.wait_sim()
     assert sitl.stop_daemon()[0] == 0

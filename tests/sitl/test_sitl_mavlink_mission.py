@@ -77,8 +77,8 @@ def _moving(sitl: Sitl) -> bool:
 
 def test_sigterm_streams_zero_setpoints_to_the_rover_and_exits_0_within_1_s(
         sitl: Sitl) -> None:
-    sitl.store_mission([(30.0, 0.0)])
     sitl.start_daemon("--auto-engage")
+    sitl.upload_mission([(30.0, 0.0)])
     sitl.start_sim(duration_s=30.0)
     sitl.wait_for(lambda: _moving(sitl), "rover moving", proc=sitl.daemon, timeout_s=60.0)
     status, took_s = sitl.stop_daemon()

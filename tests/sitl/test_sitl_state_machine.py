@@ -3,9 +3,10 @@
 The real daemon and the real simulator run as processes over UDP; the faults are
 the simulator's own fault script (times in simulated seconds), and the verdicts
 come from the simulator's ground-truth log (what the rover really did) and the
-daemon's run log (what it decided). Each mission is stored before the daemon
-starts, so tracking begins a few simulated seconds after the simulator does
-(auto-engage: GUIDED + arm) and the faults at 9 s hit a rover at cruise speed.
+daemon's run log (what it decided). Each mission is uploaded once the daemon is
+up, before the simulator starts, so tracking begins a few simulated seconds after
+the simulator does (auto-engage: GUIDED + arm) and the faults at 9 s hit a rover
+at cruise speed.
 """
 
 from __future__ import annotations
@@ -119,8 +120,8 @@ def _assert_stops_in_time(truth: list[TruthRow], runlog: list[dict[str, str]],
 
 
 def test_pose_dropout_stops_holds_and_resumes_from_rest_without_a_jump(sitl: Sitl) -> None:
-    sitl.store_mission([(25.0, 0.0)])
     sitl.start_daemon("--auto-engage")
+    sitl.upload_mission([(25.0, 0.0)])
     sitl.start_sim(duration_s=17.0, faults=(
         f"faults:\n  - {{fault: pose_dropout, at_s: {FAULT_AT_S}, duration_s: 2.0}}\n"))
     truth = sitl.wait_sim()
@@ -140,8 +141,8 @@ def test_pose_dropout_stops_holds_and_resumes_from_rest_without_a_jump(sitl: Sit
 
 
 def test_pilot_leaving_guided_goes_idle_at_once_and_is_never_re_engaged(sitl: Sitl) -> None:
-    sitl.store_mission([(25.0, 0.0)])
     sitl.start_daemon("--auto-engage")
+    sitl.upload_mission([(25.0, 0.0)])
     sitl.start_sim(duration_s=14.0, faults=(
         f"faults:\n  - {{fault: mode_change, at_s: {FAULT_AT_S}, mode: MANUAL}}\n"))
     truth = sitl.wait_sim()
@@ -151,6 +152,8 @@ def test_pilot_leaving_guided_goes_idle_at_once_and_is_never_re_engaged(sitl: Si
     assert sitl.stop_daemon()[0] == 0
     runlog = read_runlog(sitl.state_dir)
     order = states_in_order(runlog)
+    if order[-1] == "waiting":  # the simulator ended before the daemon was stopped
+        order.pop()
     assert order[-2:] == ["tracking", "idle"]
     first_idle = max(i for i, row in enumerate(runlog) if row["state"] == "tracking") + 1
     assert all(float(row["v_cmd"]) == 0.0 and float(row["w_cmd"]) == 0.0
@@ -160,8 +163,8 @@ def test_pilot_leaving_guided_goes_idle_at_once_and_is_never_re_engaged(sitl: Si
 
 def test_autopilot_reboot_stops_then_auto_engage_resumes_and_finishes(sitl: Sitl) -> None:
     end = (14.0, 0.0)
-    sitl.store_mission([end])
     sitl.start_daemon("--auto-engage")
+    sitl.upload_mission([end])
     sitl.start_sim(duration_s=36.0, faults=(
         f"faults:\n  - {{fault: reboot, at_s: {FAULT_AT_S}, downtime_s: 2.0}}\n"))
     truth = sitl.wait_sim()
@@ -179,8 +182,8 @@ def test_autopilot_reboot_stops_then_auto_engage_resumes_and_finishes(sitl: Sitl
 
 
 def test_a_pose_jump_is_rejected_and_the_rover_stops_instead_of_chasing_it(sitl: Sitl) -> None:
-    sitl.store_mission([(25.0, 0.0)])
     sitl.start_daemon("--auto-engage")
+    sitl.upload_mission([(25.0, 0.0)])
     sitl.start_sim(duration_s=17.0, faults=(
         f"faults:\n  - {{fault: pose_jump, at_s: {FAULT_AT_S}, dx_m: 0.0, dy_m: 3.0,"
         " dtheta_rad: 0.0, duration_s: 2.0}\n"))
@@ -198,8 +201,8 @@ def test_a_pose_jump_is_rejected_and_the_rover_stops_instead_of_chasing_it(sitl:
 def test_cross_track_beyond_the_abort_distance_stops_and_reports(sitl: Sitl) -> None:
     # A lasting 3.5 m glitch: rejected, then (after reanchor_after_s of silence)
     # accepted as a new anchor 3.5 m off the path, more than abort_distance_m.
-    sitl.store_mission([(25.0, 0.0)])
     sitl.start_daemon("--auto-engage")
+    sitl.upload_mission([(25.0, 0.0)])
     sitl.start_sim(duration_s=9.0 + DEFAULTS.safety.reanchor_after_s + 4.0, faults=(
         f"faults:\n  - {{fault: pose_jump, at_s: {FAULT_AT_S}, dx_m: 0.0, dy_m: 3.5,"
         " dtheta_rad: 0.0, duration_s: 60.0}\n"))  # outlasts the run (see the report)

@@ -72,6 +72,8 @@ class Drive:
                                                   defer_builds=True)
         self.clock = FakeClock(0.0)
         self.sched = RateScheduler(RATE_HZ, 0.0)
+        # The operator selects GUIDED after the daemon is up (the engage rules).
+        self.control.on_vehicle(VehicleStatus(False, True, "MANUAL", 0.0))
         self._next_pose_s = 0.0
         self._poses = 0
 

@@ -34,6 +34,8 @@ class Rig:
     def __init__(self, defer: bool = True) -> None:
         self.control: ControlLoop = build_control(load_config(None, {}), defer_builds=defer)
         self.clock = FakeClock(10.0)
+        # The operator selects GUIDED after the daemon is up (the engage rules).
+        self.control.on_vehicle(VehicleStatus(False, True, "MANUAL", self.clock.now()))
         self.sched = RateScheduler(RATE_HZ, self.clock.now())
         self.pose = Pose(0.0, 0.0, 0.0)
 

@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass
 
 import pytest
+from neurotrack.service.control.engagement import Engagement
 from neurotrack.service.control.limits import CommandLimiter
 from neurotrack.service.control.reference import MissionReference
 from neurotrack.service.control.safety import (
@@ -27,6 +28,15 @@ from neurotrack.rover import RoverLimits
 from neurotrack.waypoints import PathLimits
 
 DT = 0.02
+
+
+def operator_engaging() -> Engagement:
+    """Engage rules that saw the vehicle in MANUAL since start-up: the next GUIDED and
+    armed status is the operator's engagement (these tests are about what follows it)."""
+    rules = Engagement()
+    rules.on_vehicle(VehicleStatus(False, True, "MANUAL", 0.0))
+    return rules
+
 PARAMS = SafetyParams(pose_timeout_s=0.3, max_pose_jump_m=1.0, max_speed_mps=1.0,
                       reanchor_after_s=3.0, vehicle_timeout_s=3.0, abort_distance_m=3.0)
 DECEL_MPS2, YAW_DECEL_RAD_S2 = 1.0, 2.0  # the stop's ramp
@@ -41,7 +51,7 @@ class Rig:
     def __init__(self) -> None:
         self.clock = FakeClock(100.0)
         self.poses = PoseGate(PARAMS)
-        self.safety = SafetyMonitor(PARAMS)
+        self.safety = SafetyMonitor(PARAMS, engagement=operator_engaging())
         self.limiter = CommandLimiter(LOOSE, DECEL_MPS2, YAW_DECEL_RAD_S2)
 
     def pose(self, x: float = 0.0, y: float = 0.0, theta: float = 0.0) -> bool:
@@ -326,7 +336,8 @@ class ScriptedTracker:
 
 
 def _loop(tracker: ScriptedTracker, hold_after_s: float = 0.06) -> ControlLoop:
-    loop = ControlLoop(poses=PoseGate(PARAMS), safety=SafetyMonitor(PARAMS),
+    loop = ControlLoop(poses=PoseGate(PARAMS),
+                       safety=SafetyMonitor(PARAMS, engagement=operator_engaging()),
                        reference=MissionReference(PathLimits(cruise_speed_mps=0.8), max_lead_m=1.0),
                        tracker=tracker, limiter=CommandLimiter(RoverLimits(1.0, 1.0, 1.5, 3.0)),
                        hold_after_s=hold_after_s)
