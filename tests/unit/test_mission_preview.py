@@ -27,6 +27,8 @@ def _daemon_path(file_name: str, start: Pose) -> WaypointPath:
     loop = build_control(CONFIG)  # paths built inside the tick, as a test can wait for
     mission = build_mission(read_mission_file(EXAMPLES / file_name).items, None, 1e4)
     loop.set_mission(mission.waypoints_enu, mission.start_index)
+    # The operator selects GUIDED after the daemon is up (the engage rules).
+    loop.on_vehicle(VehicleStatus(guided=False, armed=True, mode_name="MANUAL", stamp_s=0.0))
     loop.on_vehicle(VehicleStatus(guided=True, armed=True, mode_name="GUIDED", stamp_s=0.0))
     loop.on_pose(PoseSample(start, stamp_s=0.0))
     loop.tick(TickTiming(index=0, deadline_s=0.0, now_s=0.0, jitter_s=0.0, missed=0, dt_s=0.02))
