@@ -45,6 +45,7 @@ from .protocol import (
     CMD_NAV_WAYPOINT,
     COMMAND_FRAMES,
     FRAME_LOCAL_NED,
+    LOCAL_FRAMES,
     MAX_RANGE_M,
     RESULT_DENIED,
     RESULT_INVALID_PARAM1,
@@ -142,12 +143,24 @@ def _check_speed(item: MissionItem) -> ItemProblem | None:
         "> 0, or -1 (no change) or -2 (back to the configured speed)"))
 
 
+_INT32_MAX = 2**31 - 1
+
+
 def check_item_values(item: MissionItem) -> ItemProblem | None:
     """Coordinate checks on a decoded item (natural units): finite, in range.
 
-    Only a NAV_WAYPOINT has a position; other commands' x, y, z are not used.
+    Only a NAV_WAYPOINT has a position; other commands' x, y, z are not used, but
+    in a global frame they must still fit the degE7 int32 of a download's
+    MISSION_ITEM_INT (found by the fuzz suite: a DO_CHANGE_SPEED with x = 532178 was
+    stored, and every download of it raised).
     """
     if item.command != CMD_NAV_WAYPOINT:
+        if item.frame not in LOCAL_FRAMES:  # global, or MAV_FRAME_MISSION: sent as int32
+            for name, value, result in (("x", item.x, RESULT_INVALID_PARAM5_X),
+                                        ("y", item.y, RESULT_INVALID_PARAM6_Y)):
+                if not (math.isfinite(value) and abs(value) * 1e7 <= _INT32_MAX):
+                    return ItemProblem(result, (
+                        f"item {item.seq}: {name} {value} does not fit MISSION_ITEM_INT"))
         return None
     if not math.isfinite(item.x):
         return ItemProblem(RESULT_INVALID_PARAM5_X, f"item {item.seq}: x is {item.x}")

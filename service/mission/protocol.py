@@ -211,10 +211,13 @@ def choose_reply_scale(max_abs_m: float) -> float | None:
 
 
 def max_abs_local_m(items: Iterable[Any]) -> float:
-    """The largest |x| or |y| [m] over the local-frame items (0 if there are none)."""
-    return max(
-        (max(abs(it.x), abs(it.y)) for it in items if it.frame in LOCAL_FRAMES), default=0.0
-    )
+    """The largest |x| or |y| [m] over the local-frame items (0 if there are none; inf
+    if one is not finite, e.g. the unused x of a DO command: no integer scale carries
+    it, so :func:`choose_reply_scale` picks the float form)."""
+    values = [v for it in items if it.frame in LOCAL_FRAMES for v in (abs(it.x), abs(it.y))]
+    if not all(math.isfinite(v) for v in values):
+        return math.inf
+    return max(values, default=0.0)
 
 
 def xy_to_int(frame: int, x: float, y: float, local_scale: float) -> tuple[int, int]:

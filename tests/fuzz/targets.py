@@ -80,6 +80,8 @@ _INT_RANGES = {"uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 65535
                "int64_t": (-(2**63), 2**63 - 1)}
 _FLOATS = [0.0, -0.0, 1.0, -1.0, math.nan, math.inf, -math.inf, 1e38, -1e38, 3.4e38, 1e-45,
            65535.0, 2.0**31, 1e23, 0.5, 224.0, 16.0]
+_COMMANDS = (16, 16, 16, 178, 178, 19, 17, 224, 0, 21, 177)  # waypoint, speed, hold/loiter...
+_FRAMES = (0, 1, 3, 5, 6, 2, 10)
 _IDS = [(1, 1), (255, 190), (1, 191), (200, 1), (0, 0), (255, 0), (1, 0)]
 
 
@@ -106,6 +108,10 @@ def random_message(rng: random.Random, classes: list[Any] | None = None,
         for name, value in zip(("target_system", "target_component"), target, strict=True):
             if name in names:
                 values[names.index(name)] = value
+    # Mostly the commands and frames a rover mission holds, so their checks are reached.
+    for name, likely in (("command", _COMMANDS), ("frame", _FRAMES), ("mission_type", (0, 0, 255))):
+        if name in names and rng.random() < 0.7:
+            values[names.index(name)] = rng.choice(likely)
     return cls(*values)
 
 
@@ -261,7 +267,32 @@ class MissionServerTarget(Target):
         self._refusals = 0
 
     def generate(self, rng: random.Random) -> Any:
+        if rng.random() < 0.3:
+            return self._upload(rng)
         return pack(random_message(rng, MISSION_MESSAGES, (1, 191)), rng)
+
+    @staticmethod
+    def _upload(rng: random.Random) -> bytes:
+        """A whole upload from one sender, items with hostile fields, in one input."""
+        sender = mav.MAVLink(None, srcSystem=255, srcComponent=190)
+        n = rng.randint(1, 6)
+        frames = [mav.MAVLink_mission_count_message(1, 191, n, 0).pack(sender)]
+        for seq in range(n):
+            cls = rng.choice([mav.MAVLink_mission_item_int_message,
+                              mav.MAVLink_mission_item_message])
+            item = random_message(rng, [cls], (1, 191))
+            item.seq = seq if rng.random() < 0.9 else rng.randrange(8)
+            if rng.random() < 0.5:  # a plausible place, so more uploads complete
+                item.frame = 1
+                scale = 1e4 if cls is mav.MAVLink_mission_item_int_message else 1.0
+                x, y = rng.uniform(-500, 500), rng.uniform(-500, 500)
+                item.x, item.y = (round(x * scale), round(y * scale)) if scale != 1.0 else (x, y)
+                item.mission_type = 0
+            try:
+                frames.append(item.pack(sender))
+            except (struct.error, OverflowError, ValueError, TypeError):
+                continue
+        return b"".join(bytes(f) for f in frames)
 
     def run(self, value: bytes) -> bool:
         self.now += rng_step(value)

@@ -149,3 +149,36 @@ def test_a_clear_flood_writes_the_store_once(tmp_path: Path) -> None:
     assert store.saves - saves0 == 1
     assert rig.server.current is not None
     assert rig.server.current.is_empty
+
+
+def _speed_item(client: Client, seq: int, frame: int, x: float) -> Any:
+    return client(mav.MAVLink_mission_item_message(
+        *US, seq, frame, mav.MAV_CMD_DO_CHANGE_SPEED, 0, 1, 1.0, 2.0, -1, 0, x, 0.0, 0, 0))
+
+
+@pytest.mark.parametrize(("frame", "x"), [(5, 532178.0), (0, 500.0), (2, math.nan)])
+def test_a_do_item_whose_unused_x_cannot_go_back_as_an_int_is_refused(
+        tmp_path: Path, frame: int, x: float) -> None:
+    # Found by the fuzz suite: stored, then every download of it raised struct.error
+    # (or ValueError for NaN) in the server, and the client timed out.
+    rig = Rig(tmp_path)
+    rig.feed(rig.gcs.count(2))
+    rig.feed(rig.gcs.item(0, 1.0, 2.0))
+    rig.feed(_speed_item(rig.gcs, 1, frame, x))
+    assert acks(rig.link) == [mav.MAV_MISSION_INVALID_PARAM5_X]
+    assert rig.store.load() is None
+
+
+def test_a_local_do_item_with_a_nan_x_is_stored_and_downloaded_as_floats(
+        tmp_path: Path) -> None:
+    rig = Rig(tmp_path)
+    rig.feed(rig.gcs.count(2))
+    rig.feed(rig.gcs.item(0, 1.0, 2.0))
+    rig.feed(_speed_item(rig.gcs, 1, mav.MAV_FRAME_LOCAL_NED, math.nan))
+    assert acks(rig.link) == [mav.MAV_MISSION_ACCEPTED]
+    rig.link.take()
+    rig.feed(rig.gcs(mav.MAVLink_mission_request_list_message(*US, 0)))
+    for seq in range(2):
+        rig.feed(rig.gcs(mav.MAVLink_mission_request_int_message(*US, seq, 0)))
+    assert [m.get_type() for m in rig.link.sent] == ["MISSION_COUNT", "MISSION_ITEM",
+                                                     "MISSION_ITEM"]
