@@ -157,6 +157,7 @@ class CanRover:
         self.counters = CanRoverCounters()
         self._cmd_check = CounterCheck()
         self._tx_counter = 0
+        self._frozen: tuple[bytes, bytes] | None = None  # pose frames held by a pose_freeze
         self._last_cmd_s = clock.now()
         self._timed_out = False
         self._was_down = False
@@ -213,12 +214,16 @@ class CanRover:
         return self.frames.encode_pose(m.pose, self._tx_counter, measured)
 
     def _publish(self, m: Measurement, now_s: float) -> None:
-        try:
-            frames = self._pose_frames(m)
-        except CanEncodeError:
-            self.counters.encode_errors += 1
-            return
-        self._tx_counter = (self._tx_counter + 1) % COUNTER_MODULO
+        if self.plant.faults.pose_freeze(now_s) and self._frozen is not None:
+            frames = self._frozen  # the same frames again, counter and all
+        else:
+            try:
+                frames = self._pose_frames(m)
+            except CanEncodeError:
+                self.counters.encode_errors += 1
+                return
+            self._tx_counter = (self._tx_counter + 1) % COUNTER_MODULO
+        self._frozen = frames if self.plant.faults.pose_freeze(now_s) else None
         for frame, data in zip((self.pose_xy, self.pose_theta), frames, strict=True):
             if self.plant.drop_message(now_s):
                 self.counters.frames_lost += 1

@@ -6,6 +6,7 @@ since the simulator started) and, for faults that last, ``duration_s``::
 
     faults:
       - {fault: pose_dropout,   at_s: 5.0,  duration_s: 2.0}
+      - {fault: pose_freeze,    at_s: 6.0,  duration_s: 4.0}
       - {fault: burst_loss,     at_s: 8.0,  duration_s: 1.0, probability: 0.8}
       - {fault: latency_spike,  at_s: 10.0, duration_s: 3.0, latency_s: 0.4}
       - {fault: pose_jump,      at_s: 12.0, dx_m: 3.0, dy_m: -1.0, dtheta_rad: 0.0, duration_s: 1.0}
@@ -17,6 +18,10 @@ since the simulator started) and, for faults that last, ``duration_s``::
 What each one does (the plant and the endpoints read this schedule):
 
 pose_dropout    no pose leaves the rover (MAVLink pose messages / CAN pose frames)
+pose_freeze     the pose stream freezes: the same pose messages keep coming, with the
+                time_boot_ms (MAVLink) or rolling counter (CAN) of the moment it froze,
+                while the rover moves on (a stuck estimator, a bridge replaying its
+                last frame)
 burst_loss      every message, both directions, is lost with ``probability`` (default 1)
 latency_spike   ``latency_s`` is added to the sensor latency
 pose_jump       the *measured* pose is offset by (dx_m, dy_m) ENU and dtheta_rad, a
@@ -94,6 +99,7 @@ class Fault:
 # fault -> (required keys, optional keys) besides "fault" and "at_s"
 _SCHEMA: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "pose_dropout": (frozenset({"duration_s"}), frozenset()),
+    "pose_freeze": (frozenset({"duration_s"}), frozenset()),
     "burst_loss": (frozenset({"duration_s"}), frozenset({"probability"})),
     "latency_spike": (frozenset({"duration_s", "latency_s"}), frozenset()),
     "pose_jump": (frozenset(), frozenset({"dx_m", "dy_m", "dtheta_rad", "duration_s"})),
@@ -128,6 +134,10 @@ class FaultSchedule:
     def pose_dropout(self, t_s: float) -> bool:
         """True while no pose may leave the rover."""
         return bool(self._of("pose_dropout", t_s))
+
+    def pose_freeze(self, t_s: float) -> bool:
+        """True while the pose stream repeats the pose of the moment it froze."""
+        return bool(self._of("pose_freeze", t_s))
 
     def loss_probability(self, t_s: float) -> float:
         """The burst-loss probability in force (0 when none)."""

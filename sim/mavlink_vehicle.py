@@ -80,6 +80,7 @@ STREAMED = {  # message id -> name; all at 1 Hz by default, as a fresh ArduPilot
     33: "GLOBAL_POSITION_INT", 49: "GPS_GLOBAL_ORIGIN",
 }  # fmt: skip
 _MANUAL_INPUT_MODES = {"MANUAL", "ACRO", "STEERING", "HOLD"}
+_POSE_MESSAGES = frozenset({30, 32, 33})  # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT
 
 
 @dataclass(frozen=True, slots=True)
@@ -177,6 +178,7 @@ class MavlinkVehicle:
         self._logged_state: tuple[str, bool] | None = None
         self._wake = asyncio.Event()
         self._echo = TextEcho(log)
+        self._frozen: dict[int, Any] = {}  # pose messages held during a pose_freeze
         self._boot_seen = -1
         self._reset_link_state(clock.now())
 
@@ -331,9 +333,20 @@ class MavlinkVehicle:
             self._send_message(msg_id, t)
 
     def _send_message(self, msg_id: int, t_s: float) -> None:
-        msg = self._build(msg_id, t_s)
+        msg = self._build_or_frozen(msg_id, t_s)
         if msg is not None:
             self._send(msg, t_s)
+
+    def _build_or_frozen(self, msg_id: int, now: float) -> Any:
+        """The message for ``now``, or during a pose_freeze fault the pose message of the
+        moment it froze, time_boot_ms and all (the rover moves on regardless)."""
+        if msg_id not in _POSE_MESSAGES or not self.plant.faults.pose_freeze(now):
+            self._frozen.clear()
+            return self._build(msg_id, now)
+        if msg_id not in self._frozen:
+            self._frozen[msg_id] = self._build(msg_id, now)
+            self._count("pose_frozen")
+        return self._frozen[msg_id]
 
     def _build(self, msg_id: int, now: float) -> Any:
         boot_ms = int((now - self.plant.boot_t_s) * 1000.0) & 0xFFFFFFFF

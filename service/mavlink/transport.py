@@ -4,7 +4,11 @@ In: LOCAL_POSITION_NED paired with the latest ATTITUDE -> :class:`PoseSample`
 (ENU, through ``neurotrack.frames``, stamped on the daemon clock); HEARTBEAT ->
 :class:`VehicleStatus`; GPS_GLOBAL_ORIGIN -> :class:`GlobalOrigin`; STATUSTEXT
 (reassembled) -> :class:`LinkNotice`. Only messages from the configured autopilot
-(sysid, compid) count; poses from anyone else are rejected and counted.
+(sysid, compid) count; poses from anyone else are rejected and counted. A pose is
+new only if its time_boot_ms advances: an equal stamp is a duplicate and an older
+one out of order (counted ``duplicate_poses`` / ``out_of_order_poses``, dropped),
+so a frozen stream ages into a stale-pose stop however often it arrives; a stamp
+more than 1 s back is a reboot.
 
 Out: SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_BODY_NED (8) with type_mask 1511
 (use vx, vy, yaw_rate; vy = 0 always, since VY_IGNORE alone would make ArduPilot
@@ -180,6 +184,7 @@ class MavlinkTransport(Transport):
         # the latest ATTITUDE: (yaw_ned [rad], our stamp [s], its time_boot_ms [ms])
         self._attitude: tuple[float, float, int] | None = None
         self._last_boot_ms: int | None = None
+        self._last_pose_boot_ms: int | None = None  # the last LOCAL_POSITION_NED accepted
         self._origin: tuple[float, float, float] | None = None
         self._last_origin_request_s: float | None = None
         self._t0_s = self._clock()
@@ -383,11 +388,29 @@ class MavlinkTransport(Transport):
             self._streams.force(now)
 
     def _note_boot_ms(self, boot_ms: int, now: float) -> None:
-        """Notice a reboot: the autopilot's boot clock going back by more than 1 s."""
-        if self._last_boot_ms is not None and boot_ms + 1000 < self._last_boot_ms:
+        """Notice a reboot: the autopilot's boot clock going back by more than 1 s (but
+        not its 32-bit millisecond counter wrapping, after 49.7 days of uptime)."""
+        last = self._last_boot_ms
+        if last is not None and boot_ms + 1000 < last and not _wrapped(last, boot_ms):
             self.counters.bump("autopilot_reboots")
             self._streams.force(now)  # a rebooted ArduPilot streams at 1 Hz again
         self._last_boot_ms = boot_ms
+
+    def _new_pose_stamp(self, boot_ms: int) -> bool:
+        """True if a LOCAL_POSITION_NED stamped ``boot_ms`` is a new pose.
+
+        Freshness comes from the vehicle's clock, not from arrival: a frame whose
+        time_boot_ms equals the last one is a duplicate (a frozen estimator, a frame
+        forwarded twice) and one up to 1 s older is out of order; neither is a pose,
+        so a pose that stops advancing ages into a stop however often it arrives. A
+        stamp more than 1 s back is the autopilot rebooted (or its clock wrapped):
+        a new epoch, accepted.
+        """
+        last = self._last_pose_boot_ms  # of the last pose accepted
+        if last is not None and last - 1000 <= boot_ms <= last:
+            self.counters.bump("duplicate_poses" if boot_ms == last else "out_of_order_poses")
+            return False
+        return True
 
     def _from_autopilot(self, msg: MavMessage) -> bool:
         return (msg.get_srcSystem(), msg.get_srcComponent()) == self._autopilot
@@ -415,9 +438,11 @@ class MavlinkTransport(Transport):
         return yaw
 
     def _on_position(self, msg: MavMessage, now: float) -> None:
-        self._streams.note(mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, now)
         boot_ms = int(msg.time_boot_ms)
         self._note_boot_ms(boot_ms, now)
+        if not self._new_pose_stamp(boot_ms):
+            return
+        self._streams.note(mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, now)
         yaw = self._fresh_yaw(boot_ms, now)
         if yaw is None:
             self.counters.bump("pose_without_attitude")
@@ -427,6 +452,7 @@ class MavlinkTransport(Transport):
             self.counters.poses_rejected += 1
             self.counters.bump("non_finite_pose")
             return
+        self._last_pose_boot_ms = boot_ms  # (only an accepted pose sets the stamp to beat)
         self.counters.poses_received += 1
         speed = math.hypot(float(msg.vx), float(msg.vy))
         self._put(PoseSample(pose, now, boot_ms / 1000.0,
@@ -464,3 +490,11 @@ class MavlinkTransport(Transport):
         "STATUSTEXT": _on_statustext,
         "COMMAND_ACK": _on_command_ack,
     }
+
+
+_BOOT_MS_WRAP = 1 << 32  # time_boot_ms is a uint32 of milliseconds (49.7 days)
+
+
+def _wrapped(last_ms: int, now_ms: int) -> bool:
+    """True if going from ``last_ms`` to ``now_ms`` is the counter wrapping (within 10 s)."""
+    return last_ms > _BOOT_MS_WRAP - 10_000 and now_ms < 10_000

@@ -2,6 +2,7 @@
 # Every fault the simulator knows, once; see docs/SIMULATOR.md for what each does.
 faults:
   - {fault: pose_dropout,   at_s: 20.0, duration_s: 1.5}
+  - {fault: pose_freeze,    at_s: 25.0, duration_s: 2.0}
   - {fault: burst_loss,     at_s: 30.0, duration_s: 2.0, probability: 0.7}
   - {fault: latency_spike,  at_s: 40.0, duration_s: 3.0, latency_s: 0.3}
   - {fault: pose_jump,      at_s: 50.0, duration_s: 1.0, dx_m: 2.0, dy_m: -1.0}

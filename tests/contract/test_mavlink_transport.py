@@ -396,3 +396,49 @@ async def test_auto_engage_gives_up_when_the_pilot_leaves_guided_during_the_atte
 def test_out_of_range_options_are_refused_by_name(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=f"{field}={value!r}"):
         mavlink_options(**{field: value})
+
+
+# ------------------------------------------------------------------ freshness from time_boot_ms
+
+
+async def _poses_until(transport: MavlinkTransport, last_y: float) -> list[float]:
+    """The ENU y of every pose received, up to and including one at ``last_y``."""
+    ys: list[float] = []
+    while not ys or ys[-1] != last_y:
+        ys.append((await first(transport, PoseSample, timeout_s=10.0)).pose.y)
+    return ys
+
+
+async def test_a_pose_whose_time_boot_ms_does_not_advance_is_a_duplicate_not_a_pose(
+        make: Make) -> None:
+    transport, peer = await make()
+    stamp = peer.boot_ms()
+    sent = [(stamp, 1.0), (stamp, 1.0), (stamp, 2.0), (stamp + 20, 3.0)]
+    for boot_ms, north in sent:  # a repeat, a new value with the old stamp, a new pose
+        peer.conn.mav.attitude_send(boot_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        peer.conn.mav.local_position_ned_send(boot_ms, north, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert await _poses_until(transport, 3.0) == [1.0, 3.0]  # ENU y = NED north
+    assert transport.counters.extra["duplicate_poses"] == 2
+
+
+async def test_an_older_time_boot_ms_is_out_of_order_and_one_far_older_is_a_reboot(
+        make: Make) -> None:
+    transport, peer = await make()
+    stamp = 50_000
+    sent = [(stamp, 1.0), (stamp - 200, 2.0), (stamp - 40_000, 3.0)]  # late; then rebooted
+    for boot_ms, north in sent:
+        peer.conn.mav.attitude_send(boot_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        peer.conn.mav.local_position_ned_send(boot_ms, north, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert await _poses_until(transport, 3.0) == [1.0, 3.0]
+    assert transport.counters.extra["out_of_order_poses"] == 1
+    assert transport.counters.extra["autopilot_reboots"] >= 1
+
+
+async def test_time_boot_ms_wrapping_after_49_days_is_neither_a_reboot_nor_old(
+        make: Make) -> None:
+    transport, peer = await make()
+    for boot_ms, north in [((1 << 32) - 3000, 1.0), (2000, 2.0)]:
+        peer.conn.mav.attitude_send(boot_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        peer.conn.mav.local_position_ned_send(boot_ms, north, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert await _poses_until(transport, 2.0) == [1.0, 2.0]
+    assert transport.counters.extra.get("autopilot_reboots", 0) == 0

@@ -188,3 +188,9 @@ def test_reboot_disarms_into_the_boot_mode_is_silent_for_its_downtime_and_keeps_
     assert plant.measure(3.0) is not None
     assert (plant.state.x, plant.state.y) == pytest.approx(moved)
     assert plant.state.v == 0.0
+
+
+def test_a_pose_freeze_is_in_force_for_its_duration_only() -> None:
+    schedule = FaultSchedule.parse(
+        "faults:\n  - {fault: pose_freeze, at_s: 2.0, duration_s: 1.5}\n")
+    assert [schedule.pose_freeze(t) for t in (1.9, 2.0, 3.4, 3.5)] == [False, True, True, False]
