@@ -279,7 +279,10 @@ class _Connection:
 
     def set_current(self, seq: int) -> tuple[bool, str]:
         """MISSION_SET_CURRENT, resent until MISSION_CURRENT comes back (bounded)."""
-        for _ in range(self.timeouts.retries + 1):
+        heard = False
+        for attempt in range(self.timeouts.retries + 1):
+            if attempt == 1 and not heard:
+                print(f"{self.no_answer()} (still trying)", file=sys.stderr, flush=True)
             self.conn.mav.mission_set_current_send(*self.target, seq)
             deadline = time.monotonic() + self.timeouts.default_s
             refusal: str | None = None
@@ -288,10 +291,14 @@ class _Connection:
                                            blocking=True, timeout=left)
                 if msg is None or (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
                     continue
+                heard = True
                 if msg.get_type() == "STATUSTEXT":  # the server says why before answering
                     refusal = (refusal or "") + str(msg.text)
                 elif refusal is not None and "set-current refused" in refusal:
                     return False, f"{refusal}; the mission stays at item {msg.seq}"
                 else:  # the home item maps to the first waypoint
                     return True, f"mission starts at item {msg.seq}"
+        if heard:
+            return False, (f"timeout: no MISSION_CURRENT from {self.target[0]}/"
+                           f"{self.target[1]} after {self.timeouts.retries} retries")
         return False, self.no_answer()

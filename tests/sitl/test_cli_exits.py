@@ -75,3 +75,22 @@ def test_upload_to_nobody_says_so_at_the_first_timeout_and_ctrl_c_ends_it_cleanl
     assert proc.returncode == 130
     assert b"Traceback" not in err
     assert err.strip().endswith(b"neurotrack upload: interrupted")
+
+
+@pytest.mark.parametrize("action", [["download"], ["clear"], ["set-current", "1"]],
+                         ids=" ".join)
+def test_every_mission_action_to_nobody_says_who_did_not_answer(action: list[str]) -> None:
+    sock, port = silent_udp_port()
+    url = f"udpout:127.0.0.1:{port}"
+    try:
+        proc = subprocess.run([*NEUROTRACK, "mission", *action, "--to", url, "--timeout-s",
+                               "0.3", "--retries", "1"], capture_output=True, text=True,
+                              timeout=60, check=False)
+    finally:
+        sock.close()
+    assert proc.returncode == 1
+    hint = (f"no answer from 1/191 at {url}: is the daemon running and is its "
+            "ground-station endpoint this one?")
+    lines = proc.stderr.splitlines()
+    assert lines[0] == f"{hint} (still trying)"  # at the first timeout
+    assert lines[-1].endswith(hint)  # and when it gives up
