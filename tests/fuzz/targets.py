@@ -353,7 +353,7 @@ class ConfigTarget(Target):
         self.folder = tempfile.TemporaryDirectory(prefix="fuzz-config-")
         self.path = Path(self.folder.name) / "neurotrack.yaml"
         self.seeds = [(Path(__file__).resolve().parents[2] / "deploy" / "neurotrack.yaml"
-                       ).read_text()[:4000], "loop:\n  rate_hz: 50\npath:\n  cruise_speed_mps: 1\n",
+                       ).read_text(), "loop:\n  rate_hz: 50\npath:\n  cruise_speed_mps: 1\n",
                       "link:\n  url: udpin:0.0.0.0:14550\n  gcs_url: udpin:0.0.0.0:14560\n"]
 
     def generate(self, rng: random.Random) -> str:
