@@ -151,7 +151,9 @@ class StorageConfig:
     """Where the mission store and run logs live."""
 
     state_dir: Path = field(default_factory=default_state_dir)
-    run_log: bool = True  # write <state_dir>/runs/run-<UTC>.csv, one row per tick
+    run_log: bool = True  # write <state_dir>/runs/run-<UTC>.csv (service/runlog.py)
+    run_log_max_mb: float = _opt(16.0, gt=0.0, le=1024.0, unit="MB")  # rotate a file at this
+    run_logs_keep_mb: float = _opt(180.0, gt=0.0, le=100_000.0, unit="MB")  # all of runs/
     log_level: str = "info"  # debug | info | warning | error
 
     @property
@@ -381,6 +383,11 @@ def _check_cross(config: Config, urls: list[LinkUrl], problems: list[ConfigProbl
         problems.append(ConfigProblem("safety.pose_timeout_s", (
             f"must cover at least two control periods ({2.0 / config.loop.rate_hz:g} s), "
             f"got {config.safety.pose_timeout_s:g}")))
+    if config.storage.run_logs_keep_mb < 2 * config.storage.run_log_max_mb:
+        problems.append(ConfigProblem("storage.run_logs_keep_mb", (
+            f"must be at least twice storage.run_log_max_mb "
+            f"({2 * config.storage.run_log_max_mb:g} MB), got "
+            f"{config.storage.run_logs_keep_mb:g}")))
     if config.mission.on_start not in ON_START:
         problems.append(ConfigProblem("mission.on_start", (
             f"must be one of {', '.join(ON_START)}, got {config.mission.on_start!r}")))

@@ -62,7 +62,7 @@ from .mission.progress import Progress, ProgressStore, mission_fingerprint
 from .mission.server import MissionServer
 from .mission.store import MissionStore, MissionStoreError
 from .notify import Notifier
-from .runlog import RunLog, run_log_path
+from .runlog import MiB, RunLog
 from .statefiles import LatestWriter
 from .transports.base import (
     GlobalOrigin,
@@ -308,7 +308,10 @@ class Daemon:
             self.progress = MissionProgress(self.links, self.telemetry.send_text)
             self.progress.set_mission(self._mission_view)
         if self.config.storage.run_log:
-            self.runlog = RunLog(run_log_path(self.config.storage.runs_dir))
+            storage = self.config.storage
+            self.runlog = RunLog(storage.runs_dir, max_bytes=round(storage.run_log_max_mb * MiB),
+                                 keep_bytes=round(storage.run_logs_keep_mb * MiB),
+                                 executor=self._files)
             _log.info("event=run_log path=%s", self.runlog.path)
 
     async def _close(self) -> None:

@@ -13,6 +13,7 @@ Anything else (another CSV, a truncated row, a word where a number belongs) is a
 from __future__ import annotations
 
 import csv
+import gzip
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -85,15 +86,19 @@ def detect_kind(header: Sequence[str]) -> LogKind | None:
 
 
 def read_log(path: Path) -> LogTable:
-    """Read a ground-truth or run log.
+    """Read a ground-truth or run log (``.csv``, or ``.csv.gz`` as the daemon compresses
+    its older run logs).
 
     Raises:
         LogFormatError: the file is missing, empty, has an unknown header, or a bad row.
     """
     try:
+        if path.suffix == ".gz":
+            with gzip.open(path, "rt", newline="") as handle:
+                return _parse(path, csv.reader(handle))
         with path.open(newline="") as handle:
             return _parse(path, csv.reader(handle))
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, EOFError, UnicodeDecodeError) as exc:
         raise LogFormatError(f"{path}: cannot read: {exc}") from exc
     except csv.Error as exc:
         raise LogFormatError(f"{path}: not a CSV file: {exc}") from exc

@@ -165,7 +165,8 @@ def save(fig: Any, out: Path) -> Path:
 def _parser(command: str) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=f"neurotrack {command}",
-        description="Draw a figure from a daemon run log (<state-dir>/runs/run-*.csv) or a "
+        description="Draw a figure from a daemon run log (<state-dir>/runs/run-*.csv, or "
+        "run-*.csv.gz for the older, compressed ones) or a "
         "simulator ground-truth log (neurotrack sim --log); the kind is told by its header. "
         "Each LOG gets its own PNG (next to it, unless -o names one for a single LOG).",
     )
@@ -215,7 +216,8 @@ def main(command: str, argv: list[str]) -> int:
     status = 0
     for path in args.logs:
         try:
-            print(plot_log(path, args.output or path.with_suffix(".png")))
+            default = (path.with_suffix("") if path.suffix == ".gz" else path).with_suffix(".png")
+            print(plot_log(path, args.output or default))
         except LogFormatError as exc:
             print(f"neurotrack {command}: {exc}", file=sys.stderr)
             status = EXIT_BAD_INPUT

@@ -129,7 +129,15 @@ storage:
   # is $STATE_DIRECTORY, which systemd sets from the unit's StateDirectory=neurotrack
   # (/var/lib/neurotrack), else $XDG_STATE_HOME/neurotrack (~/.local/state/neurotrack).
   # state_dir: /var/lib/neurotrack
-  # Write the per-tick run log (pose, reference, error, command, timing).
+  # Write the run log (pose, reference, error, command, timing): every tick while the
+  # rover is commanded, one row a second at rest; flushed every second and on every
+  # state change.
   run_log: true
+  # A run log file is closed and a new one begun at this size [MB]; closed files are
+  # gzip-compressed and the oldest deleted so that runs/ (the file being written
+  # included) stays under run_logs_keep_mb [MB], at least twice run_log_max_mb.
+  # (docs/DAEMON.md, "Run logs", has what the defaults hold.)
+  run_log_max_mb: 16.0
+  run_logs_keep_mb: 180.0
   # debug | info | warning | error (key=value lines on stderr / the journal).
   log_level: info
