@@ -462,6 +462,51 @@ def load_config(path: Path | str | None = None,
     data = {} if path is None else _read_yaml(Path(path))
     for dotted, value in (overrides or {}).items():
         _set_dotted(data, dotted, value)
+    config = _validate(data, source)
+    problems: list[ConfigProblem] = []
+    key = _read_signing_key(config.link.signing_key_path, problems)
+    if problems:
+        raise ConfigError(problems, source)
+    return dataclasses.replace(config, signing_key=key)
+
+
+def config_with(config: Config, changes: Mapping[str, object],
+                source: str | None = None) -> Config:
+    """``config`` with some settings changed, validated exactly as a loaded file is.
+
+    Every section is turned back into the values a YAML file would hold, the changes
+    (dotted keys) are set over them, and the result goes through the same checks as
+    :func:`load_config` (types, ranges, the tracker's gains, the cross checks). The
+    signing key already read is kept.
+
+    Raises:
+        ConfigError: every problem, with its dotted key (``source`` names where the
+            changes came from).
+    """
+    data = config_as_data(config)
+    for dotted, value in changes.items():
+        _set_dotted(data, dotted, value)
+    return dataclasses.replace(_validate(data, source), signing_key=config.signing_key)
+
+
+def config_as_data(config: Config) -> dict[str, dict[str, Any]]:
+    """The configuration as the plain values a YAML file would hold (paths as strings)."""
+    data: dict[str, dict[str, Any]] = {}
+    for name in SECTIONS:
+        section = getattr(config, name)
+        if isinstance(section, ControllerConfig):
+            data[name] = {"type": section.type, **dict(section.gains)}
+            continue
+        values = {}
+        for f in dataclasses.fields(section):
+            value = getattr(section, f.name)
+            values[f.name] = str(value) if isinstance(value, Path) else value
+        data[name] = values
+    return data
+
+
+def _validate(data: dict[str, Any], source: str | None) -> Config:
+    """Build and check a configuration from plain data (everything but the key file)."""
     problems: list[ConfigProblem] = []
     sections: dict[str, Any] = {}
     for name, raw in data.items():
@@ -474,7 +519,6 @@ def load_config(path: Path | str | None = None,
     urls = _check_links(config, problems)
     _check_tracker(config.controller, problems)
     _check_cross(config, urls, problems)
-    key = _read_signing_key(config.link.signing_key_path, problems)
     if problems:
         raise ConfigError(problems, source)
-    return dataclasses.replace(config, signing_key=key)
+    return config

@@ -32,26 +32,27 @@ import logging
 import math
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from functools import partial
 from pathlib import Path
 from typing import Any
 
-from neurotrack.controllers import make_tracker
 from neurotrack.geometry import STOP
 from neurotrack.link.clock import Clock
-from neurotrack.rover import RoverLimits
-from neurotrack.waypoints import PathLimits, WaypointPath
+from neurotrack.waypoints import WaypointPath
 
 from .config import Config
+from .control.compose import path_limits_of, rover_limits_of, safety_params_of, tracker_of
 from .control.engagement import Engagement, MissionOrigin, OnStart
 from .control.limits import CommandLimiter
 from .control.reference import MissionReference, PathRequest
-from .control.safety import PoseGate, SafetyMonitor, SafetyParams, Severity, State, StopReason
+from .control.safety import PoseGate, SafetyMonitor, Severity, State, StopReason
 from .control.scheduler import LoopStats, TickTiming, run_fixed_rate
 from .control.tick import ControlLoop, ControlSurface, TickRecord
 from .errors import InitializationError
+from .live_params import LiveParameters
 from .logs import RateLimitedLog
+from .mavlink.ftp import FtpRefuser
 from .mavlink.link import MavlinkLink, MavMessage
+from .mavlink.params import ParamServer
 from .mavlink.progress import MissionProgress, MissionView
 from .mavlink.replay import ReplayWindow, window_for, write_snapshot
 from .mavlink.telemetry import StatusSnapshot, Telemetry
@@ -104,30 +105,13 @@ def awaited_text(config: Config) -> str:
     return f"vehicle status on {config.link.url}"
 
 
-def path_limits_of(config: Config) -> PathLimits:
-    """How the config's ``path`` section shapes waypoints into a path."""
-    path = config.path
-    return PathLimits(
-        cruise_speed_mps=path.cruise_speed_mps, max_accel_mps2=path.max_accel_mps2,
-        max_lateral_accel_mps2=path.max_lateral_accel_mps2,
-        max_yaw_rate_rad_s=path.max_yaw_rate_rad_s, turn_radius_m=path.turn_radius_m,
-        start_tau_s=path.start_tau_s, arrival_tolerance_m=path.arrival_tolerance_m)
-
-
 def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
     """The control tick's steps from the config, composed into one loop.
 
     ``defer_builds``: waypoint paths are built off the tick (the daemon does).
     """
-    lim, path, safety = config.limits, config.path, config.safety
-    tracker = make_tracker(config.controller.type, **config.controller.gains_dict())
-    rover_limits = RoverLimits(lim.max_speed_mps, lim.max_accel_mps2, lim.max_yaw_rate_rad_s,
-                               lim.max_yaw_accel_rad_s2)
-    path_limits = path_limits_of(config)
-    params = SafetyParams(
-        pose_timeout_s=safety.pose_timeout_s, max_pose_jump_m=safety.max_pose_jump_m,
-        max_speed_mps=lim.max_speed_mps, reanchor_after_s=safety.reanchor_after_s,
-        vehicle_timeout_s=safety.vehicle_timeout_s, abort_distance_m=safety.abort_distance_m)
+    path, safety = config.path, config.safety
+    params = safety_params_of(config)
     # Hold (do not chase) once a pose is older than ~3 ticks or ~2.5 pose periods,
     # whichever is longer, and always well before it is stale.
     hold_after_s = min(max(3.0 / config.loop.rate_hz, 2.5 / config.link.stream_rate_hz),
@@ -136,8 +120,10 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
                             has_modes=config.link_url.kind != "can")
     return ControlLoop(
         poses=PoseGate(params), safety=SafetyMonitor(params, awaited_text(config), engagement),
-        reference=MissionReference(path_limits, path.max_lead_m, defer_builds=defer_builds),
-        tracker=tracker, limiter=CommandLimiter(rover_limits), hold_after_s=hold_after_s)
+        reference=MissionReference(path_limits_of(config), path.max_lead_m,
+                                   defer_builds=defer_builds),
+        tracker=tracker_of(config), limiter=CommandLimiter(rover_limits_of(config)),
+        hold_after_s=hold_after_s)
 
 
 def _from_ground_station(msg: MavMessage) -> bool:
@@ -159,9 +145,14 @@ class Daemon:
 
     def __init__(self, config: Config, clock: Clock, *, transport: Transport | None = None,
                  notifier: Notifier | None = None) -> None:
-        self.config = config
+        # Parameters set from a ground station and saved are laid over the file's values.
+        self.live = LiveParameters(config, notify=self._notify)
+        self.config = config = self.live.config
         self.clock = clock
         self.control: ControlSurface = build_control(config, defer_builds=True)
+        self.live.attach(self.control)
+        self.params: ParamServer | None = None
+        self.ftp = FtpRefuser(config.link.system_id, config.link.component_id)
         self.stats = LoopStats()
         self.notifier = notifier or Notifier()
         self.transport = transport or make_transport(config, clock)
@@ -207,15 +198,23 @@ class Daemon:
                 on_mission=self._on_mission, clock=MISSION_CLOCK,
                 system_id=self.config.link.system_id,
                 component_id=self.config.link.component_id,
-                check=partial(path_problem, limits=path_limits_of(self.config),
-                              max_speed_mps=self.config.limits.max_speed_mps),
-                executor=self._checker)
+                check=self._path_problem, executor=self._checker)
         except MissionStoreError as exc:
             raise InitializationError(f"stored mission is unusable: {exc}") from exc
         current = server.current
         if current is not None and not current.is_empty:
             self._reload(current)
         return server
+
+    def _path_problem(self, mission: Mission) -> tuple[int, str] | None:
+        """The upload check, with the path settings in force (a worker thread runs it)."""
+        config = self.live.config
+        return path_problem(mission, path_limits_of(config),
+                            max_speed_mps=config.limits.max_speed_mps)
+
+    def _notify(self, text: str, severity: int) -> None:
+        if self.telemetry is not None:
+            self.telemetry.send_text(text, severity)
 
     def _reload(self, mission: Mission) -> None:
         """The mission found at start-up, under ``mission.on_start`` (the restart rules)."""
@@ -307,6 +306,10 @@ class Daemon:
         if self.telemetry is not None:
             self.progress = MissionProgress(self.links, self.telemetry.send_text)
             self.progress.set_mission(self._mission_view)
+            link = self.config.link
+            self.params = ParamServer(self.live.table, value=self.live.value, set=self.live.set,
+                                      links=self.links, send_text=self.telemetry.send_text,
+                                      system_id=link.system_id, component_id=link.component_id)
         if self.config.storage.run_log:
             storage = self.config.storage
             self.runlog = RunLog(storage.runs_dir, max_bytes=round(storage.run_log_max_mb * MiB),
@@ -315,6 +318,9 @@ class Daemon:
             _log.info("event=run_log path=%s", self.runlog.path)
 
     async def _close(self) -> None:
+        with contextlib.suppress(Exception):
+            async with asyncio.timeout(CLOSE_TIMEOUT_S):
+                await self.live.flush()
         for each in reversed(self.links):
             with contextlib.suppress(Exception):
                 async with asyncio.timeout(CLOSE_TIMEOUT_S):
@@ -427,6 +433,9 @@ class Daemon:
             self.missions.handle(msg, link)
         if self.telemetry is not None:
             self.telemetry.handle(msg, link)
+        if self.params is not None:
+            self.params.handle(msg, link)
+        self.ftp.handle(msg, link)
 
     def _on_mission(self, mission: Mission) -> None:
         waypoints = () if mission.is_empty else mission.waypoints_enu
@@ -525,6 +534,8 @@ class Daemon:
             self._link_problem = problem
             self.control.on_link(problem)
         self._service_builds(timing.now_s)
+        if self.live.tracker_pending and self.live.apply_pending() is not None:
+            self._notify("neurotrack: controller parameters applied", int(Severity.INFO))
         began = time.perf_counter()
         record = self.control.tick(timing)
         compute_s = time.perf_counter() - began  # the control work, not the send syscall

@@ -30,8 +30,8 @@ from neurotrack.geometry import Pose
 from neurotrack.waypoints import WaypointPath
 
 from ..config import Config, load_config
+from ..control.compose import path_limits_of
 from ..control.reference import MissionReference
-from ..daemon import path_limits_of
 from ..errors import ConfigError
 from ..mission.files import READ_FORMATS, WaypointFile, WaypointFileError, read_mission_file
 from ..mission.model import Mission, MissionRejectedError, build_mission

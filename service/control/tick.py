@@ -26,13 +26,14 @@ from typing import Protocol
 
 from neurotrack.controllers import Tracker
 from neurotrack.geometry import Command, DesiredState, Pose, TrackingError, tracking_error
-from neurotrack.waypoints import WaypointOptions, WaypointPath
+from neurotrack.rover import RoverLimits
+from neurotrack.waypoints import PathLimits, WaypointOptions, WaypointPath
 
 from ..transports.base import PoseSample, VehicleStatus
 from .engagement import MissionOrigin
 from .limits import CommandLimiter
 from .reference import Install, MissionReference, PathRequest
-from .safety import PoseGate, SafetyMonitor, Severity, State, StopReason, Transition
+from .safety import PoseGate, SafetyMonitor, SafetyParams, Severity, State, StopReason, Transition
 from .scheduler import TickTiming
 
 _log = logging.getLogger(__name__)
@@ -112,6 +113,11 @@ class ControlSurface(Protocol):
                     rejoin: bool = False) -> bool: ...
 
     def engage_reason(self, now: float) -> str | None: ...
+
+    def retune(self, rover_limits: RoverLimits, safety: SafetyParams, path_limits: PathLimits,
+               max_lead_m: float) -> bool: ...
+
+    def replace_tracker(self, tracker: Tracker) -> bool: ...
 
     def tick(self, timing: TickTiming) -> TickRecord: ...
 
@@ -217,6 +223,37 @@ class ControlLoop:
         has = self.reference.set_mission(waypoints_enu, start_index, tracking, options, seqs,
                                          rejoin)
         return self.safety.on_mission(has, origin)
+
+    def retune(self, rover_limits: RoverLimits, safety: SafetyParams, path_limits: PathLimits,
+               max_lead_m: float) -> bool:
+        """New limits and path settings, between ticks (a parameter changed).
+
+        The limits and the safety checks use them from the next tick on. A changed path
+        setting shapes every path built from now on; while tracking, the path being
+        driven is built again at once from the rover, through the waypoints still
+        ahead, as a takeover (no jump, the tracker keeps its state). Returns True if
+        that happened.
+        """
+        self.limiter.limits = rover_limits
+        self.poses.params = safety
+        self.safety.params = safety
+        reference = self.reference
+        changed = (path_limits, max_lead_m) != (reference.path_limits, reference.max_lead_m)
+        reference.path_limits, reference.max_lead_m = path_limits, max_lead_m
+        index = reference.waypoint_index
+        if not changed or self.safety.state is not State.TRACKING or index is None:
+            return False
+        reference.set_mission(reference.waypoints, index, True, reference.options,
+                              reference.seqs)
+        return True
+
+    def replace_tracker(self, tracker: Tracker) -> bool:
+        """Use ``tracker`` from the next tick on, if the loop is not tracking (a tracker
+        is never swapped under a moving rover). Returns True if it was replaced."""
+        if self.safety.state is State.TRACKING:
+            return False
+        self.tracker = tracker
+        return True
 
     def engage_reason(self, now: float) -> str | None:
         """Why the vehicle should be engaged: a mission is loaded and it is not (else None)."""

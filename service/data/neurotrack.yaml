@@ -61,6 +61,9 @@ loop:
   # Clock speed-up for SITL only (>= 1); refused unless every link is loopback/virtual.
   speedup: 1.0
 
+# The controller gains and the limits and path settings below are also MAVLink
+# parameters of the daemon (1/191: CTRL_*, LIM_*, PATH_*; docs/MAVLINK.md). Values set
+# from a ground station are kept in <state_dir>/params.json and win over this file.
 controller:
   # neural (the paper's eqs 9-11) | neural_bounded (eq 11 through a second shunting
   # neuron: |w - wd| <= b_w always, no jump in w; docs/PAPER.md) | backstepping (eq 26)

@@ -10,7 +10,10 @@ MISSION_ITEM_INT, local x/y scaled by 1e7 as MAVProxy does, and our
 
 from __future__ import annotations
 
+import json
+import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -97,3 +100,110 @@ def test_mavproxy_wp_save_downloads_what_our_cli_uploaded(rig: DaemonRig, tmp_pa
     saved = tmp_path / "saved.waypoints"
     run_mavproxy(rig, tmp_path, f"wp save {saved}", "Saved")
     assert_same_items(saved, EXAMPLES / "square_local.waypoints")  # the same square, as MAVLink
+
+
+class MavproxySession:
+    """An interactive MAVProxy on the daemon (target 1/191), fed commands on stdin.
+
+    A non-interactive MAVProxy runs its ``--cmd`` before it has the parameters; an
+    interactive one reads stdin, so each command can wait for the output it causes.
+    """
+
+    def __init__(self, rig: DaemonRig, folder: Path) -> None:
+        cmd = [sys.executable, str(MAVPROXY), "--master", rig.to, "--target-system", "1",
+               "--target-component", "191", "--no-state"]
+        self.log = folder / "mavproxy.log"
+        self._out = self.log.open("wb")
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=self._out,
+                                     stderr=subprocess.STDOUT, cwd=folder,
+                                     env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        self.began = time.monotonic()
+        self.fetch_s = math.nan  # from detecting the daemon to having its parameters [s]
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def wait(self, pattern: str, timeout_s: float = 30.0, after: int = 0) -> str:
+        """Until ``pattern`` (a regex) appears past character ``after`` of the output."""
+        rx = re.compile(pattern)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            found = rx.search(self.text(), after)
+            if found is not None:
+                return found.group(0)
+            assert self.proc.poll() is None, self.text()
+            time.sleep(0.05)
+        raise AssertionError(f"MAVProxy did not print {pattern!r}:\n{self.text()}")
+
+    def command(self, line: str, expect: str, timeout_s: float = 15.0) -> str:
+        mark = len(self.text())
+        assert self.proc.stdin is not None
+        self.proc.stdin.write((line + "\n").encode())
+        self.proc.stdin.flush()
+        return self.wait(expect, timeout_s, after=mark)
+
+    def close(self) -> None:
+        self.proc.kill()
+        self.proc.wait(timeout=10)
+        if self.proc.stdin is not None:
+            self.proc.stdin.close()
+        self._out.close()
+
+
+@pytest.fixture
+def mavproxy(rig: DaemonRig, tmp_path: Path) -> Iterator[MavproxySession]:
+    session = MavproxySession(rig, tmp_path)
+    try:
+        session.wait(r"Detected vehicle 1:191")
+        detected = time.monotonic()
+        session.wait(r"Received \d+ parameters")
+        session.fetch_s = time.monotonic() - detected
+        yield session
+    finally:
+        session.close()
+
+
+def _saved(rig: DaemonRig) -> dict[str, object]:
+    path = rig.state_dir / "params.json"
+    values: dict[str, object] = json.loads(path.read_text())["values"] if path.exists() else {}
+    return values
+
+
+def test_mavproxy_param_show_lists_the_daemons_tuning_with_the_configs_values(
+        mavproxy: MavproxySession) -> None:
+    received = int(mavproxy.wait(r"Received (\d+) parameters").split()[1])
+    assert received == 17  # 4 limits, 8 path settings, 5 neural gains (B and D as one)
+    # MAVFTP is refused at once, so the parameters came within a few seconds, not after
+    # MAVProxy's FTP timeout (11.7 s measured before the refusal existed).
+    assert "FTP: request timed out" not in mavproxy.text()
+    assert mavproxy.fetch_s < 5.0
+    print(f"parameters {mavproxy.fetch_s:.1f} s after MAVProxy detected the daemon")
+    mavproxy.command("param show *", r"PATH_TURN_R\s+\S+")
+    text = mavproxy.text()
+    for name, value in (("LIM_SPEED", 1.0), ("PATH_CRUISE", 0.8), ("PATH_TURN_R", 0.7),
+                        ("CTRL_K2", 5.0), ("CTRL_BD", 3.0)):
+        shown = re.search(rf"^{name}\s+(\S+)", text, re.M)
+        assert shown is not None, (name, text)
+        assert float(shown.group(1)) == pytest.approx(value, rel=1e-6), name  # (float32)
+
+
+def test_mavproxy_param_set_is_validated_applied_and_kept_and_a_bad_one_refused(
+        rig: DaemonRig, mavproxy: MavproxySession) -> None:
+    before = _saved(rig)
+    mavproxy.command("param set PATH_CRUISE 0.6", r"PATH_CRUISE = 0\.6 m/s, applies now")
+    deadline = time.monotonic() + 10.0
+    while _saved(rig).get("path.cruise_speed_mps") != 0.6:
+        assert time.monotonic() < deadline, _saved(rig)
+        time.sleep(0.1)
+    shown = mavproxy.command("param show PATH_CRUISE", r"PATH_CRUISE\s+\S+").split()[1]
+    assert float(shown) == pytest.approx(0.6, rel=1e-6)
+    refused = mavproxy.command("param set LIM_SPEED 25", r"refused LIM_SPEED = 25: .*")
+    assert "limits.max_speed_mps: must be <= 20 m/s, got 25" in refused
+    mavproxy.wait(r"Failed to set LIM_SPEED to 25")
+    # a value that breaks a cross check is refused the same way (cruise <= top speed)
+    mavproxy.command("param set PATH_CRUISE 1.5",
+                     r"refused PATH_CRUISE = 1\.5: path\.cruise_speed_mps: must be <= "
+                     r"limits\.max_speed_mps")
+    time.sleep(1.0)  # (a delayed save would have landed by now)
+    assert _saved(rig) == {**before, "path.cruise_speed_mps": 0.6}
+    assert "event=param_set name=PATH_CRUISE value=0.6" in rig.logs()
