@@ -62,6 +62,8 @@ class Rig:
         self.server = ParamServer(self.live.table, value=self.live.value, set=self.live.set,
                                   links=[self.asker, self.other], send_text=send_text)
         self.clock = FakeClock(10.0)
+        # The operator selects GUIDED after the daemon is up (the engage rules).
+        self.control.on_vehicle(VehicleStatus(False, True, "MANUAL", self.clock.now()))
         self.sched = RateScheduler(1.0 / DT, self.clock.now())
 
     def feed(self, msg: Any) -> None:
@@ -158,8 +160,10 @@ def test_a_controller_change_waits_until_the_daemon_is_not_tracking(tmp_path: Pa
     rig = Rig(tmp_path)
     rig.control.set_mission([(20.0, 0.0)], 0)
     pose = Pose(0.0, 0.0, 0.0)
-    while rig.tick(pose) != "tracking":
-        pass
+    for _ in range(100):
+        if rig.tick(pose) == "tracking":
+            break
+    assert rig.control.state.name == "TRACKING"
     before = rig.control.tracker
     rig.set("CTRL_K2", 7.0)
     assert rig.texts[-1][0] == ("neurotrack: CTRL_K2 = 7 1/m^2, applies when the daemon is "
@@ -178,8 +182,10 @@ def test_a_path_change_while_tracking_rebuilds_the_path_from_the_rover(tmp_path:
     rig = Rig(tmp_path)
     rig.control.set_mission([(20.0, 0.0), (20.0, 10.0)], 0)
     pose = Pose(0.0, 0.0, 0.0)
-    while rig.tick(pose) != "tracking":
-        pass
+    for _ in range(100):
+        if rig.tick(pose) == "tracking":
+            break
+    assert rig.control.state.name == "TRACKING"
     for _ in range(200):  # drive along, on the reference
         ref = rig.control.reference.governor
         assert ref is not None
