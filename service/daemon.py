@@ -180,6 +180,10 @@ class Daemon:
         self._checker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mission-check")
         self._link_problem: str | None = None
         self._files = ThreadPoolExecutor(max_workers=1, thread_name_prefix="state-files")
+        # Mission store writes (fsync) off the loop, on their own thread: a run log being
+        # compressed on the other must not delay a mission's ACK.
+        self._mission_writes = ThreadPoolExecutor(max_workers=1,
+                                                  thread_name_prefix="mission-store")
         self.progress_store = ProgressStore(config.storage.state_dir / "progress.json")
         self._progress_writer = LatestWriter(self.progress_store.save, self._files)
         self._fingerprint = mission_fingerprint(())
@@ -198,7 +202,8 @@ class Daemon:
                 on_mission=self._on_mission, clock=MISSION_CLOCK,
                 system_id=self.config.link.system_id,
                 component_id=self.config.link.component_id,
-                check=self._path_problem, executor=self._checker)
+                check=self._path_problem, executor=self._checker,
+                save_executor=self._mission_writes)
         except MissionStoreError as exc:
             raise InitializationError(f"stored mission is unusable: {exc}") from exc
         current = server.current
@@ -332,7 +337,9 @@ class Daemon:
             self.runlog.close()
         self._save_signing()
         self._checker.shutdown(wait=False, cancel_futures=True)
-        self._files.shutdown(wait=True)  # a state file being written is finished first
+        self._mission_writes.shutdown(wait=True)  # a mission being stored is finished first
+        self._files.shutdown(wait=True, cancel_futures=True)  # (a log compression queued
+        # for later is dropped: the next start-up does it)
         self.notifier.close()
 
     # ----------------------------------------------------------------- running

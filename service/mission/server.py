@@ -37,6 +37,12 @@ Upload (client -> server)::
   switches are stored and rebuilt at most once per ``SET_CURRENT_INTERVAL_S``
   (0.25 s), the latest winning (finding 4 of issue 10: at 50/s each did two fsyncs
   and a path rebuild, 44 missed ticks in 10 s).
+* No store write runs on the caller's thread when ``save_executor`` is given (the
+  daemon: a worker thread): writes are coalesced (one in flight, the newest waiting),
+  and what follows a write runs from ``poll`` once it is done, in request order. An
+  upload is switched to and ACKed only once it is on disk (and counts as in progress
+  until then); a set-current is switched to and answered at once, as ArduPilot
+  answers it, and stored right after (a failed write is reported by STATUSTEXT).
 * The final ACK is repeated if the uploader re-sends its last item (the ACK was
   lost) within ``default_s * (retries + 1)`` of completion.
 
@@ -64,6 +70,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from ..statefiles import LatestWriter
 from ..transports.base import GlobalOrigin
 from .model import (
     EMPTY_MISSION,
@@ -158,6 +165,16 @@ class _Checking:
 
 
 @dataclass(frozen=True, slots=True)
+class _Saving:
+    """A store write in flight, and what follows it (see ``_save_then``)."""
+
+    mission: Mission
+    future: Future[None]
+    done: Callable[[MissionStoreError | None], Mission | None]
+    upload: tuple[Peer, ReplyLink] | None  # the uploader waiting for its ACK, if any
+
+
+@dataclass(frozen=True, slots=True)
 class _Done:
     count: int
     result: int
@@ -183,6 +200,11 @@ class MissionServer:
             None to accept it or (MISSION_ACK result, reason) to refuse it.
         executor: where ``check`` runs (a worker thread in the daemon: it may take
             tens of milliseconds); None = inline, answered at once.
+        save_executor: where the store writes run (the daemon: a worker thread, as an
+            fsync can take tens of milliseconds on an SD card); None = inline. Writes
+            are coalesced (a write waiting behind the one in flight is replaced by a
+            newer one); what follows a write (the switch, the ACK, ``on_mission``)
+            happens once it is done, from ``poll``, in the order of the requests.
     """
 
     def __init__(
@@ -197,8 +219,16 @@ class MissionServer:
         timeouts: TransferTimeouts | None = None,
         check: Callable[[Mission], tuple[int, str] | None] | None = None,
         executor: Executor | None = None,
+        save_executor: Executor | None = None,
     ) -> None:
         self._store = store
+        self._writer: LatestWriter[Mission] = LatestWriter(store.save, save_executor)
+        self._saving: list[_Saving] = []  # writes in flight, oldest first
+        # Each change asked for gets a generation; the active mission is replaced only
+        # by a newer one (a set-current applied at once is not undone by an upload whose
+        # write, asked for before it, finishes after it).
+        self._generations = itertools.count(1)
+        self._current_gen = 0
         self._origin = origin
         self._on_mission = on_mission
         self._clock = clock
@@ -235,8 +265,60 @@ class MissionServer:
 
     @property
     def upload_in_progress(self) -> bool:
-        """True while an upload is running (or its mission is being checked)."""
-        return self._upload is not None or self._checking is not None
+        """True while an upload is running (or its mission is being checked or stored)."""
+        return self._upload is not None or self._checking is not None or any(
+            s.upload is not None for s in self._saving)
+
+    @property
+    def saves_pending(self) -> int:
+        """Store writes requested whose outcome has not been handled yet."""
+        return len(self._saving)
+
+    # ------------------------------------------------------------------ storing
+
+    def _save_then(self, mission: Mission, done: Callable[[MissionStoreError | None],
+                                                          Mission | None],
+                   upload: tuple[Peer, ReplyLink] | None = None) -> bool | None:
+        """Store ``mission`` off the event loop, then ``done(error)``.
+
+        ``done`` returns the mission to hand to ``on_mission`` (None: nothing to hand
+        on); of several writes finished together only the newest is handed on.
+
+        Returns:
+            True or False if the write finished at once (an inline store): it
+            succeeded or failed; None while it runs.
+        """
+        future = self._writer.submit(mission)
+        self._saving.append(_Saving(mission, future, done, upload))
+        self._finish_saves()
+        if not future.done():
+            return None
+        return future.exception() is None
+
+    def _finish_saves(self) -> None:
+        """Run what follows every write that has finished, oldest first."""
+        handed: Mission | None = None
+        while self._saving and self._saving[0].future.done():
+            saving = self._saving.pop(0)
+            exc = saving.future.exception()
+            error = None if exc is None else (
+                exc if isinstance(exc, MissionStoreError)
+                else MissionStoreError(f"{self._store.path}: cannot save the mission: {exc}"))
+            handed = saving.done(error) or handed
+        if handed is not None:
+            self._on_mission(handed)
+
+    def _switch(self, mission: Mission, generation: int) -> bool:
+        """Make ``mission`` the active one unless a newer change already is; True if so."""
+        if generation < self._current_gen:
+            return False
+        self._current, self._current_gen = mission, generation
+        return True
+
+    @property
+    def _latest(self) -> Mission | None:
+        """The newest mission asked for: being stored, else the active one."""
+        return self._saving[-1].mission if self._saving else self._current
 
     # ------------------------------------------------------------------ dispatch
 
@@ -254,7 +336,8 @@ class MissionServer:
 
     def poll(self, now: float) -> None:
         """Run timeouts: re-request a missing item, or cancel after the retries; answer an
-        upload whose check has finished."""
+        upload whose check has finished; finish the store writes that are done."""
+        self._finish_saves()
         self._answer_check(now)
         self._apply_pending_current(now)
         up = self._upload
@@ -275,21 +358,24 @@ class MissionServer:
         """Re-convert a global mission when the autopilot's origin moves (an EKF origin
         reset, or a different origin after a restart than at upload time), so the
         rover still drives to the same places on Earth."""
-        mission, origin = self._current, self._origin()
+        mission, origin = self._latest, self._origin()
         if mission is None or origin is None or origin_moved_m(mission, origin) <= (
             ORIGIN_TOLERANCE_M
         ):
             return
         moved_m = origin_moved_m(mission, origin)
         updated = reconvert(mission, origin)
-        try:
-            self._store.save(updated)
-        except MissionStoreError as exc:  # still drive the right places; retried at restart
-            _log.error("event=mission_origin_update_failed error=%r", str(exc))
         _log.warning("event=mission_reconverted origin_moved_m=%.2f waypoints=%d", moved_m,
                      len(updated.waypoints_enu))
-        self._current = updated
-        self._on_mission(updated)
+
+        generation = next(self._generations)
+
+        def saved(error: MissionStoreError | None) -> Mission | None:
+            if error is not None:  # still drive the right places; retried at restart
+                _log.error("event=mission_origin_update_failed error=%r", str(error))
+            return updated if self._switch(updated, generation) else None
+
+        self._save_then(updated, saved)
 
     # ------------------------------------------------------------------ upload
 
@@ -395,16 +481,19 @@ class MissionServer:
 
     def _replace(self, link: ReplyLink, peer: Peer, mission: Mission, count: int,
                  now: float) -> None:
-        """Persist, switch, acknowledge, notify (in that order)."""
-        try:
-            self._store.save(mission)
-        except MissionStoreError as exc:
-            self._finish(link, peer, count, RESULT_ERROR, now, str(exc))
-            return
-        self._current = mission
+        """Persist, switch, acknowledge, notify (in that order; the write off the loop)."""
         self._pending_current = None  # a set-current for the replaced mission is void
-        self._finish(link, peer, count, RESULT_ACCEPTED, now, None)
-        self._on_mission(mission)
+        generation = next(self._generations)
+
+        def saved(error: MissionStoreError | None) -> Mission | None:
+            if error is not None:
+                self._finish(link, peer, count, RESULT_ERROR, self._clock(), str(error))
+                return None
+            switched = self._switch(mission, generation)
+            self._finish(link, peer, count, RESULT_ACCEPTED, self._clock(), None)
+            return mission if switched else None
+
+        self._save_then(mission, saved, upload=(peer, link))
 
     def _finish(self, link: ReplyLink, peer: Peer, count: int, result: int, now: float,
                 reason: str | None) -> None:
@@ -436,7 +525,10 @@ class MissionServer:
         """An upload runs (or is being checked) for another sender: other ids, or the
         same ids from another address."""
         up = self._upload or (self._checking.upload if self._checking is not None else None)
-        return up is not None and (up.peer != peer or up.link.origin != _origin(link))
+        if up is not None:
+            return up.peer != peer or up.link.origin != _origin(link)
+        return any(s.upload is not None and (s.upload[0] != peer or _origin(s.upload[1])
+                                             != _origin(link)) for s in self._saving)
 
     # ------------------------------------------------------------------ download
 
@@ -510,7 +602,7 @@ class MissionServer:
         is answered at once but stored and handed on (a path rebuild) by ``poll``
         when the interval is over, the latest one winning.
         """
-        mission = self._pending_current or self._current or EMPTY_MISSION
+        mission = self._pending_current or self._latest or EMPTY_MISSION
         try:
             updated = mission.with_start(seq)
         except MissionRejectedError as exc:
@@ -521,24 +613,30 @@ class MissionServer:
             self._pending_current = updated  # answered now, applied by poll
         elif updated != mission:
             self._pending_current = None
-            if not self._apply_current(updated, link):  # stored before it is answered
-                self._send_current(link, mission)
-                return False
+            self._apply_current(updated, link)
         self._send_current(link, updated)
         return True
 
-    def _apply_current(self, updated: Mission, link: ReplyLink | None) -> bool:
+    def _apply_current(self, updated: Mission, link: ReplyLink | None) -> None:
+        """Switch to a set-current at once (it is answered at once) and store it.
+
+        The write runs off the event loop like every other; a set-current is not an
+        upload, so its answer does not wait for it (a ground station reads the
+        current item from MISSION_CURRENT, which the daemon also repeats at 1 Hz).
+        A failed write is reported (STATUSTEXT, log); the switch stands until a
+        restart, as for an origin follow.
+        """
         self._current_applied_s = self._clock()
-        try:
-            self._store.save(updated)
-        except MissionStoreError as exc:
-            if link is not None:
-                self._text(link, f"mission set-current refused: {exc}")
-            _log.error("event=mission_set_current_failed error=%r", str(exc))
-            return False
-        self._current = updated
+        self._switch(updated, next(self._generations))
         self._on_mission(updated)
-        return True
+
+        def saved(error: MissionStoreError | None) -> None:
+            if error is not None:
+                if link is not None:
+                    self._text(link, f"mission set-current not stored: {error}")
+                _log.error("event=mission_set_current_failed error=%r", str(error))
+
+        self._save_then(updated, saved)
 
     def _apply_pending_current(self, now: float) -> None:
         pending = self._pending_current

@@ -129,6 +129,19 @@ class DaemonRig:
         assert mission is not None
         return mission
 
+    def stored_start_seq(self, expected: int, timeout_s: float = 5.0) -> int:
+        """The stored start item once it is ``expected`` (or the last seen at the timeout).
+
+        A set-current is answered at once, as ArduPilot answers it, and stored off the
+        event loop right after (one write: milliseconds).
+        """
+        deadline = time.monotonic() + timeout_s
+        seq = self.stored().start_seq
+        while seq != expected and time.monotonic() < deadline:
+            time.sleep(0.02)
+            seq = self.stored().start_seq
+        return seq
+
     def logs(self) -> str:
         return "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}"
                          for p in sorted(self.folder.glob("*.log")))
@@ -347,7 +360,7 @@ def test_mission_set_current_moves_the_start_and_refuses_a_missing_item(rig: Dae
     assert rig.cli("upload", str(EXAMPLES / "square_local.csv"))[0] == 0
     status, out, err = rig.cli("mission", "set-current", "2")
     assert (status, out.strip()) == (0, "mission starts at item 2"), err
-    assert rig.stored().start_seq == 2
+    assert rig.stored_start_seq(2) == 2
     status, _, err = rig.cli("mission", "set-current", "9", "--timeout-s", "0.5")
     assert status == 1
     assert "refused" in err
