@@ -39,15 +39,21 @@ def test_a_signed_clear_replayed_after_a_restart_is_refused(tmp_path: Path) -> N
     daemon = DaemonRig(tmp_path, signing_key=key_path)
     try:
         daemon.start()
-        captured = signed_clear_all(key)
         upload = ("upload", str(EXAMPLES / "square_local.yaml"), "--retries", "10")
         status, _, err = daemon.cli(*upload)  # retries: a loaded machine must not fail it
         assert status == 0, err
-        send(daemon.gcs_port, captured)  # the original: accepted, the mission is cleared
-        deadline = time.monotonic() + 30.0
-        while not daemon.stored().is_empty:
-            assert time.monotonic() < deadline, daemon.logs()
-            time.sleep(0.05)
+        # The original, sent until one is acted on: a clear from these ids at another
+        # address is DENIED while an upload counts as in progress (a late re-sent COUNT
+        # from the CLI on a loaded machine starts one), and then it is simply lost.
+        for _ in range(20):
+            captured = signed_clear_all(key)
+            send(daemon.gcs_port, captured)
+            deadline = time.monotonic() + 2.0
+            while not daemon.stored().is_empty and time.monotonic() < deadline:
+                time.sleep(0.05)
+            if daemon.stored().is_empty:
+                break
+        assert daemon.stored().is_empty, daemon.logs()
         status, _, err = daemon.cli(*upload)
         assert status == 0, err
         daemon.stop()
