@@ -4,7 +4,7 @@ For each model (``rover``: a car; ``rover-skid``: skid steering) and each cruise
 speed, one mission is flown twice on a fresh SITL each time:
 
 * **neurotrack**: the real ``neurotrack run`` on SERIAL1 with the stock
-  ``deploy/neurotrack.yaml`` (only the link URLs and the state folder changed, plus
+  ``deploy/neurotrack.yaml`` (only the link URLs changed, ``--state-dir``, plus
   ``--set`` edits: by default ``link.stream_rate_hz: 40``, because the stock 50 Hz
   is DENIED by ArduPilot, issue 8), the mission uploaded with ``neurotrack upload``
   and engaged as an operator would (GUIDED, then arm, from a ground station);
@@ -113,7 +113,7 @@ def table(columns: Sequence[tuple[str, Flight | None, Flight | None]], markdown:
     if markdown:
         lines = ["| " + " | ".join(header) + " |",
                  "|---|" + "---:|" * (len(header) - 1)]
-        lines += ["| " + " | ".join(r) + " |" for r in body]
+        lines += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in body]
         return "\n".join(lines)
     widths = [max(len(r[i]) for r in [header, *body]) for i in range(len(header))]
     fmt_row = "  ".join(f"{{:<{widths[0]}}}" if i == 0 else f"{{:>{w}}}"

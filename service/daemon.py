@@ -43,6 +43,7 @@ from .config import Config
 from .control.compose import path_limits_of, rover_limits_of, safety_params_of, tracker_of
 from .control.engagement import Engagement, MissionOrigin, OnStart
 from .control.limits import CommandLimiter
+from .control.pose_rate import HoldRule
 from .control.reference import MissionReference, PathRequest
 from .control.safety import PoseGate, SafetyMonitor, Severity, State, StopReason
 from .control.scheduler import LoopStats, TickTiming, run_fixed_rate
@@ -113,9 +114,9 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
     path, safety = config.path, config.safety
     params = safety_params_of(config)
     # Hold (do not chase) once a pose is older than ~3 ticks or ~2.5 pose periods,
-    # whichever is longer, and always well before it is stale.
-    hold_after_s = min(max(3.0 / config.loop.rate_hz, 2.5 / config.link.stream_rate_hz),
-                       0.5 * safety.pose_timeout_s)
+    # whichever is longer, and always well before it is stale (control/pose_rate.py):
+    # from the requested rate until the loop has measured the one that arrives.
+    hold = HoldRule(1.0 / config.loop.rate_hz, safety.pose_timeout_s)
     engagement = Engagement(OnStart(config.mission.on_start), config.link.auto_engage,
                             has_modes=config.link_url.kind != "can")
     return ControlLoop(
@@ -123,7 +124,7 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
         reference=MissionReference(path_limits_of(config), path.max_lead_m,
                                    defer_builds=defer_builds),
         tracker=tracker_of(config), limiter=CommandLimiter(rover_limits_of(config)),
-        hold_after_s=hold_after_s)
+        hold_after_s=hold.hold_after_s(1.0 / config.link.stream_rate_hz), hold_rule=hold)
 
 
 def _from_ground_station(msg: MavMessage) -> bool:
@@ -171,6 +172,7 @@ class Daemon:
         self._last_vehicle_s: float | None = None
         self._reboots_seen = 0
         self._last_status_real_s = -math.inf
+        self._pose_rate_logged: float | None = None  # the measured pose rate last logged [Hz]
         self._build: tuple[PathRequest, asyncio.Future[WaypointPath]] | None = None
         self._mission_seqs: tuple[int, ...] = ()  # item seq of each waypoint the loop drives
         self._vehicle: VehicleStatus | None = None  # the last vehicle status, for telemetry
@@ -587,6 +589,17 @@ class Daemon:
         if now_real - self._last_status_real_s >= STATUS_PERIOD_S:
             self._last_status_real_s = now_real
             self.notifier.status(self._status_text())
+            self._report_pose_rate()
+
+    def _report_pose_rate(self) -> None:
+        """Log the measured pose rate when first known and when it moves by a quarter."""
+        rate = self.control.pose_rate_hz
+        last = self._pose_rate_logged
+        if rate is None or (last is not None and abs(rate - last) <= 0.25 * last):
+            return
+        self._pose_rate_logged = rate
+        _log.info("event=pose_rate rate_hz=%.1f hold_after_s=%.3f", rate,
+                  self.control.hold_after_s)
 
     def _publish_progress(self, record: TickRecord) -> int | None:
         """MISSION_CURRENT and MISSION_ITEM_REACHED for this tick; returns the current
@@ -648,5 +661,7 @@ class Daemon:
     def _status_text(self) -> str:
         now = self.clock.now()
         reason = f" reason={self.control.reason}" if self.control.reason else ""
+        pose_hz = self.control.pose_rate_hz
+        pose = f" pose_hz={pose_hz:.0f}" if pose_hz is not None else ""
         return (f"state={self.control.state.name.lower()} rate_hz={self.stats.rate_hz(now):.0f} "
-                f"missed={self.stats.missed} rejected={self.rejected_poses}{reason}")
+                f"missed={self.stats.missed} rejected={self.rejected_poses}{pose}{reason}")

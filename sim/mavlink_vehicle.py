@@ -8,9 +8,13 @@ Rover/mode_guided.cpp), and deliberately no kinder:
   Rover custom mode and the armed bit of the plant.
 * COMMAND_LONG / COMMAND_INT: DO_SET_MODE, COMPONENT_ARM_DISARM (refused for
   ``arm_delay_s`` after boot unless forced with 21196), SET_MESSAGE_INTERVAL
-  (DENIED above 50 Hz), REQUEST_MESSAGE; all answered with COMMAND_ACK; SET_MODE.
-* Streams LOCAL_POSITION_NED, ATTITUDE, GLOBAL_POSITION_INT, GPS_GLOBAL_ORIGIN,
-  SYS_STATUS (and HEARTBEAT) at 1 Hz until asked otherwise; rates reset on reboot.
+  (DENIED, with ArduPilot's STATUSTEXT, when shorter than its scheduler allows at
+  ``sched_loop_rate_hz``: above 40 Hz at the default 50), REQUEST_MESSAGE,
+  PREFLIGHT_REBOOT_SHUTDOWN (refused while armed unless forced, as ArduPilot does;
+  otherwise a reboot); all answered with COMMAND_ACK; SET_MODE.
+* Streams LOCAL_POSITION_NED, ATTITUDE, GLOBAL_POSITION_INT, SYS_STATUS (and
+  HEARTBEAT) at 1 Hz until asked otherwise; GPS_GLOBAL_ORIGIN only when asked
+  (REQUEST_MESSAGE or an interval), as ArduPilot; rates reset on reboot.
 * SET_POSITION_TARGET_LOCAL_NED: GUIDED only, EKF origin needed, frames 1/7/8/9,
   Rover's type_mask rules (any ACC bit must be set, else dropped with the
   STATUSTEXT; any of VX/VY ignore bits kills velocity), speed clamped to WP_SPEED,
@@ -48,9 +52,18 @@ from neurotrack.link.ardupilot import (
     AUTOPILOT_COMPONENT,
     AUTOPILOT_SYSTEM,
     GUIDED,
+    GUIDED_TIMEOUT_S,
+    GUIDED_TIMEOUT_TEXT,
+    INITIALISING,
     MODE_NAMES,
     MODE_NUMBERS,
+    REBOOT_AUTOPILOT,
+    REBOOT_WHILE_ARMED_MAGIC,
+    SCHED_LOOP_RATE_HZ,
     SELECTABLE_MODES,
+    interval_denied_text,
+    message_interval_result,
+    min_message_interval_ms,
 )
 from neurotrack.link.clock import Clock
 from neurotrack.link.geodesy import check_latlon, enu_to_latlon_e7, to_e7
@@ -75,10 +88,16 @@ log = logging.getLogger("neurotrack.sim.vehicle")
 MAX_BURST = 50  # stream instants sent per wake-up at most, per message
 _HEADER_LEN = 10  # MAVLink 2: magic, len, flags x2, seq, sysid, compid, msgid x3
 
-STREAMED = {  # message id -> name; all at 1 Hz by default, as a fresh ArduPilot link
+STREAMED = {  # message id -> name; 1 Hz by default (but ON_REQUEST), as a fresh ArduPilot link
     0: "HEARTBEAT", 1: "SYS_STATUS", 30: "ATTITUDE", 32: "LOCAL_POSITION_NED",
     33: "GLOBAL_POSITION_INT", 49: "GPS_GLOBAL_ORIGIN",
 }  # fmt: skip
+# ArduPilot SITL set its mode again this long after its start-up ended (the RC mode
+# switch's first reading): a GUIDED set in between was overwritten [s].
+MODE_SWITCH_READ_S = 0.4
+# Sent only when asked (REQUEST_MESSAGE, or a SET_MESSAGE_INTERVAL): ArduPilot Rover
+# does not stream GPS_GLOBAL_ORIGIN by default (docs/ARDUPILOT.md, "streams").
+ON_REQUEST = frozenset({49})
 _MANUAL_INPUT_MODES = {"MANUAL", "ACRO", "STEERING", "HOLD"}
 _POSE_MESSAGES = frozenset({30, 32, 33})  # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT
 
@@ -96,12 +115,17 @@ class VehicleConfig:
         arm_delay_s: arming refused this long after (re)boot [s] (EKF start-up).
         origin_delay_s: no EKF origin (no GPS_GLOBAL_ORIGIN, setpoints ignored)
             this long after (re)boot [s].
-        mode_reset_s: if given, the boot mode is re-applied this long after (re)boot,
-            overwriting any mode set before (as seen on ArduPilot SITL, whose
-            start-up can undo an early GUIDED) [s].
+        mode_reset_s: if given, the vehicle starts up as ArduPilot does: it reports
+            INITIALISING for this long after (re)boot, accepts (and reports) a mode
+            set meanwhile, then applies the boot mode, overwriting it, and once more
+            0.4 s later (seen on Rover SITL: INITIALISING, GUIDED accepted, MANUAL
+            1.3 s after boot, a GUIDED then overwritten again 0.4 s later) [s].
         guided_timeout_s: GUID_TIMEOUT [s].
         default_rate_hz: stream rate of every streamed message until asked [Hz].
-        max_rate_hz: fastest SET_MESSAGE_INTERVAL accepted [Hz].
+        sched_loop_rate_hz: SCHED_LOOP_RATE [Hz]: SET_MESSAGE_INTERVAL shorter than
+            ArduPilot's rule allows at that loop rate is DENIED
+            (``neurotrack.link.ardupilot.message_interval_result``; 40 Hz at 50).
+        reboot_downtime_s: silent time after MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN [s].
         heading_p: heading controller gain for heading targets [1/s].
         signing_key: 32-byte MAVLink 2 signing key, or None.
     """
@@ -118,14 +142,16 @@ class VehicleConfig:
     mode_reset_s: float | None = None
     guided_timeout_s: float = 3.0
     default_rate_hz: float = 1.0
-    max_rate_hz: float = 50.0
+    sched_loop_rate_hz: int = SCHED_LOOP_RATE_HZ
+    reboot_downtime_s: float = 1.0
     heading_p: float = 2.0
     signing_key: bytes | None = None
 
     def __post_init__(self) -> None:
         parse_link_url(self.url, kinds=("mavlink",))
         check_latlon(self.home_lat_deg, self.home_lon_deg)
-        for name in ("wp_speed_mps", "guided_timeout_s", "default_rate_hz", "max_rate_hz",
+        min_message_interval_ms(self.sched_loop_rate_hz)  # raises on a bad loop rate
+        for name in ("wp_speed_mps", "guided_timeout_s", "default_rate_hz", "reboot_downtime_s",
                      "heading_p"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -186,13 +212,17 @@ class MavlinkVehicle:
 
     def _reset_link_state(self, now: float) -> None:
         default = 1.0 / self.config.default_rate_hz
-        self._interval_s: dict[int, float | None] = dict.fromkeys(STREAMED, default)
+        self._interval_s: dict[int, float | None] = {
+            msg_id: None if msg_id in ON_REQUEST else default for msg_id in STREAMED}
         self._next_due_s: dict[int, float] = dict.fromkeys(STREAMED, now)
         self._target: GuidedTarget | None = None
         self._mode_epoch = self.plant.mode_changes
         self._text_id = 0
         self._boot_seen = self.plant.boot_count
         self._startup_done = False
+        self._startup_step = 0  # boot-mode overwrites done: end of start-up, mode switch
+        if self.config.mode_reset_s is not None and not self.plant.armed:
+            self.plant.set_mode(INITIALISING)  # as ArduPilot reports its start-up
 
     def close(self) -> None:
         """Stop reading and close the link. Idempotent."""
@@ -275,12 +305,19 @@ class MavlinkVehicle:
             log.info("t=%.3f mode %s, %s", now, state[0], "armed" if state[1] else "disarmed")
 
     def _finish_startup(self, now: float) -> None:
-        """With ``mode_reset_s``: re-apply the boot mode once, overwriting earlier mode sets."""
+        """With ``mode_reset_s``: the start-up ends in the boot mode, overwriting any mode
+        set while the vehicle reported INITIALISING (as ArduPilot's INITIAL_MODE does),
+        and sets it once more :data:`MODE_SWITCH_READ_S` later (ArduPilot's first
+        reading of the RC mode switch, which SITL's RC input holds at MANUAL)."""
         reset_s = self.config.mode_reset_s
-        if reset_s is None or self._startup_done or now - self.plant.boot_t_s < reset_s:
+        if reset_s is None or self._startup_done:
             return
-        self._startup_done = True
-        self.plant.set_mode(self.plant.boot_mode)
+        since_boot_s = now - self.plant.boot_t_s
+        for k, at_s in enumerate((reset_s, reset_s + MODE_SWITCH_READ_S)):
+            if self._startup_step == k and since_boot_s >= at_s:
+                self._startup_step += 1
+                self.plant.set_mode(self.plant.boot_mode)
+        self._startup_done = self._startup_step == 2
 
     def _update_guided(self, now: float) -> None:
         """The GUID_TIMEOUT notice (the plant itself stops on time) and heading control."""
@@ -289,7 +326,8 @@ class MavlinkVehicle:
             return
         if now > target.t_s + self.config.guided_timeout_s:
             self._target = None
-            text = f"target not received last {self.config.guided_timeout_s:.1f} secs, stopping"
+            text = GUIDED_TIMEOUT_TEXT.replace(f"{GUIDED_TIMEOUT_S:.0f}secs",
+                                               f"{self.config.guided_timeout_s:.0f}secs")
             self.send_text(text, mavlink.MAV_SEVERITY_WARNING)
             return
         if target.yaw_ned_rad is not None:
@@ -522,9 +560,24 @@ class MavlinkVehicle:
             result = self._set_interval(int(p1), p2, now)
         elif cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
             result = self._request_message(int(p1), now)
+        elif cmd == mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
+            result = self._reboot_result(p1, float(msg.param6))
+            self._ack(msg, cmd, result)
+            if result == mavlink.MAV_RESULT_ACCEPTED:  # after the ACK, as ArduPilot does
+                self.plant.reboot(now, self.config.reboot_downtime_s)
+            return
         else:
             result = mavlink.MAV_RESULT_UNSUPPORTED
         self._ack(msg, cmd, result)
+
+    def _reboot_result(self, p1: float, p6: float) -> int:
+        """ArduPilot's answer to MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN (reboot = param1 1):
+        refused (FAILED) while armed unless param6 is its force value."""
+        if round(p1) != REBOOT_AUTOPILOT:
+            return int(mavlink.MAV_RESULT_UNSUPPORTED)
+        if self.plant.armed and round(p6) != REBOOT_WHILE_ARMED_MAGIC:
+            return int(mavlink.MAV_RESULT_FAILED)
+        return int(mavlink.MAV_RESULT_ACCEPTED)
 
     def _set_mode(self, base_mode: int, custom_mode: int, now: float) -> int:
         if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -553,15 +606,18 @@ class MavlinkVehicle:
         if msg_id not in STREAMED:
             self.send_text(f"No ap_message for mavlink id ({msg_id})", mavlink.MAV_SEVERITY_INFO)
             return int(mavlink.MAV_RESULT_DENIED)
-        if interval_us == -1.0:
+        if not math.isfinite(interval_us):
+            return int(mavlink.MAV_RESULT_DENIED)
+        result = message_interval_result(interval_us, self.config.sched_loop_rate_hz)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            if interval_us > 0.0:  # too fast for the loop (not a bad negative value)
+                self.send_text(interval_denied_text(msg_id), mavlink.MAV_SEVERITY_WARNING)
+            return int(result)
+        interval = math.trunc(interval_us)
+        if interval == -1:
             self._interval_s[msg_id] = None
             return int(mavlink.MAV_RESULT_ACCEPTED)
-        if interval_us == 0.0:
-            interval_s = 1.0 / self.config.default_rate_hz
-        elif interval_us > 0.0 and interval_us * 1e-6 >= 1.0 / self.config.max_rate_hz - 1e-9:
-            interval_s = interval_us * 1e-6
-        else:
-            return int(mavlink.MAV_RESULT_DENIED)
+        interval_s = 1.0 / self.config.default_rate_hz if interval == 0 else interval_us * 1e-06
         self._interval_s[msg_id] = interval_s
         self._next_due_s[msg_id] = now
         return int(mavlink.MAV_RESULT_ACCEPTED)

@@ -287,13 +287,18 @@ class Plant:
         self._pending.clear()
         self.mode_changes += 1
 
-    def _reboot(self, fault: Fault) -> None:
+    def reboot(self, t_s: float, downtime_s: float) -> None:
+        """Reboot the vehicle at ``t_s`` (a command, or a scripted fault): disarmed, in
+        its boot mode, silent for ``downtime_s`` [s], its boot clock restarting."""
         self._mode = self.boot_mode
         self._armed = False
         self._stop_all()
         self.boot_count += 1
-        self.boot_t_s = fault.at_s
-        self._down_until_s = fault.at_s + fault.downtime_s
+        self.boot_t_s = t_s
+        self._down_until_s = t_s + downtime_s
+
+    def _reboot(self, fault: Fault) -> None:
+        self.reboot(fault.at_s, fault.downtime_s)
 
     # -- commands and physics ---------------------------------------------------
 

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from neurotrack.geometry import Pose
-from neurotrack.link.ardupilot import SELECTABLE_MODES
+from neurotrack.link.ardupilot import SCHED_LOOP_RATE_HZ, SELECTABLE_MODES
 from neurotrack.link.canframe import DEFAULT_DBC_PATH
 from neurotrack.link.geodesy import check_latlon
 from neurotrack.link.signing import read_signing_key
@@ -78,6 +78,16 @@ def _non_negative(text: str) -> float:
     value = _floats(text, 1, "a number")[0]
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def _loop_rate(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number of Hz, got {text}") from None
+    if not 1 <= value <= 1000:
+        raise argparse.ArgumentTypeError(f"must be within 1..1000 Hz, got {text}")
     return value
 
 
@@ -152,10 +162,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--origin-delay", type=_non_negative, default=0.0, metavar="S",
                     help="no EKF origin this long after boot (default 0)")
     ap.add_argument("--mode-reset", type=_non_negative, default=None, metavar="S",
-                    help="re-apply the boot mode S seconds after boot, overwriting an early "
-                    "mode change (an ArduPilot start-up quirk; default off)")
+                    help="start up as ArduPilot does: report INITIALISING for S seconds "
+                    "after boot, accepting a mode change, then apply the boot mode, "
+                    "overwriting it (default off)")
     ap.add_argument("--wp-speed", type=_positive, default=2.0, metavar="M/S",
                     help="WP_SPEED: setpoint speed clamp (default 2)")
+    ap.add_argument("--sched-loop-rate", type=_loop_rate, default=SCHED_LOOP_RATE_HZ,
+                    metavar="HZ", help="SCHED_LOOP_RATE: streams faster than ArduPilot's "
+                    "scheduler allows are DENIED (default 50: at most 40 Hz)")
     run = p.add_argument_group("run")
     run.add_argument("--faults", type=Path, metavar="FILE", help="YAML fault script")
     run.add_argument("--speedup", type=_positive, default=1.0, metavar="N",
@@ -202,6 +216,7 @@ def options_from_args(args: argparse.Namespace) -> SimOptions:
             url=mavlink_url.pymavlink, sysid=args.sysid, home_lat_deg=args.home[0],
             home_lon_deg=args.home[1], wp_speed_mps=args.wp_speed, arm_delay_s=args.arm_delay,
             origin_delay_s=args.origin_delay, mode_reset_s=args.mode_reset, signing_key=key,
+            sched_loop_rate_hz=args.sched_loop_rate,
         )
     can = None
     if args.can_interface is not None:

@@ -79,6 +79,17 @@ VELOCITY_YAW_RATE_MASK = int(
     | _mav.POSITION_TARGET_TYPEMASK_AZ_IGNORE | _mav.POSITION_TARGET_TYPEMASK_YAW_IGNORE
 )  # 1511 = 0x05E7
 GUIDED_TIMEOUT_S = 3.0  # Rover stops ("target not received last 3secs") after this long
+#: What Rover says when it stops for want of a setpoint, verbatim (Rover SITL at upstream
+#: 90700977c553; docs/ARDUPILOT.md): whole seconds, no space before "secs".
+GUIDED_TIMEOUT_TEXT = f"target not received last {GUIDED_TIMEOUT_S:.0f}secs, stopping"
+
+# --- reboot ------------------------------------------------------------------------------
+
+#: MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN param1 that reboots the autopilot.
+REBOOT_AUTOPILOT = 1
+#: param6 that makes ArduPilot reboot even while armed (otherwise: MAV_RESULT_FAILED);
+#: seen on Rover SITL (docs/ARDUPILOT.md).
+REBOOT_WHILE_ARMED_MAGIC = 20190226
 
 # --- stream rates ------------------------------------------------------------------------
 
@@ -130,6 +141,11 @@ def message_interval_result(interval_us: float,
     if interval < 0:
         return DENIED
     return ACCEPTED if interval // 1000 >= minimum_ms else DENIED
+
+
+def interval_denied_text(msg_id: int) -> str:
+    """The STATUSTEXT that comes with a SET_MESSAGE_INTERVAL DENIED for being too fast."""
+    return f"Requested rate for message ID {msg_id} too fast. Increase SCHED_LOOP_RATE"
 
 
 def fastest_stream_rate_hz(sched_loop_rate_hz: int = SCHED_LOOP_RATE_HZ) -> float:

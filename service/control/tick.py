@@ -5,6 +5,7 @@ runs them in order once per tick (the shape of Nav2's
 ``computeVelocityCommands(pose, velocity) -> cmd``)::
 
     pose in     PoseGate.latest           the last accepted pose     (safety.py)
+                PoseRate                  how fast they arrive       (pose_rate.py)
     decision    SafetyMonitor.update      state, reason, stop cause  (safety.py)
     reference   MissionReference.advance  mission, path, governor    (reference.py)
     tracker     Tracker.step              the controller's state     (neurotrack.trackers_*)
@@ -32,6 +33,7 @@ from neurotrack.waypoints import PathLimits, WaypointOptions, WaypointPath
 from ..transports.base import PoseSample, VehicleStatus
 from .engagement import MissionOrigin
 from .limits import CommandLimiter
+from .pose_rate import HoldRule, PoseRate
 from .reference import Install, MissionReference, PathRequest
 from .safety import PoseGate, SafetyMonitor, SafetyParams, Severity, State, StopReason, Transition
 from .scheduler import TickTiming
@@ -98,6 +100,12 @@ class ControlSurface(Protocol):
     def rejected_poses(self) -> int: ...
 
     @property
+    def pose_rate_hz(self) -> float | None: ...
+
+    @property
+    def hold_after_s(self) -> float: ...
+
+    @property
     def pose_stamp_s(self) -> float | None: ...
 
     def on_pose(self, sample: PoseSample) -> str | None: ...
@@ -144,17 +152,23 @@ class ControlLoop:
         limiter: the final guard (limits, slew, the stopping ramp).
         hold_after_s: a pose older than this (but not yet stale) is not fed to the
             tracker: the last command is held, so the loop never chases a pose that
-            stopped updating (its error would only grow) [s].
+            stopped updating (its error would only grow) [s]. With ``hold_rule``
+            this is the value until the pose rate has been measured.
+        hold_rule: recompute ``hold_after_s`` from the measured pose rate
+            (:mod:`.pose_rate`); None keeps it fixed.
     """
 
     def __init__(self, *, poses: PoseGate, safety: SafetyMonitor, reference: MissionReference,
-                 tracker: Tracker, limiter: CommandLimiter, hold_after_s: float = 0.06) -> None:
+                 tracker: Tracker, limiter: CommandLimiter, hold_after_s: float = 0.06,
+                 hold_rule: HoldRule | None = None) -> None:
         self.poses = poses
         self.safety = safety
         self.reference = reference
         self.tracker = tracker
         self.limiter = limiter
         self.hold_after_s = hold_after_s
+        self.hold_rule = hold_rule
+        self.pose_rate = PoseRate()  # of the accepted poses
         self._step_faults = 0  # reference or tracker raised
 
     # ----------------------------------------------------------------- the surface
@@ -181,6 +195,11 @@ class ControlLoop:
         return None if latest is None else latest.stamp_s
 
     @property
+    def pose_rate_hz(self) -> float | None:
+        """The measured rate of accepted poses [Hz] (None until measured)."""
+        return self.pose_rate.rate_hz()
+
+    @property
     def controller_faults(self) -> int:
         """Ticks whose reference or tracker failed, or whose command was not finite."""
         return self._step_faults + self.limiter.non_finite
@@ -190,7 +209,12 @@ class ControlLoop:
         rejection = self.poses.accept(sample)
         if rejection is not None:
             _log.debug("event=pose_rejected reason=%r", rejection)
-        return rejection
+            return rejection
+        self.pose_rate.note(sample.stamp_s)
+        period = self.pose_rate.period_s()
+        if self.hold_rule is not None and period is not None:
+            self.hold_after_s = self.hold_rule.hold_after_s(period)
+        return None
 
     def on_vehicle(self, status: VehicleStatus, rebooted: bool = False) -> bool:
         """The vehicle's mode and armed state arrived; True if auto_engage should act now."""

@@ -24,9 +24,10 @@ link:
   # The only autopilot we trust: poses and heartbeats from anyone else are ignored.
   autopilot_system: 1
   autopilot_component: 1
-  # LOCAL_POSITION_NED / ATTITUDE rate requested from the autopilot [Hz], at most 50.
+  # LOCAL_POSITION_NED / ATTITUDE rate asked of the autopilot first [Hz], at most 50.
   # ArduPilot denies intervals under 1250 // SCHED_LOOP_RATE ms: above 40 Hz with
-  # Rover's default SCHED_LOOP_RATE of 50 (docs/PROTOCOL_NOTES.md).
+  # Rover's default SCHED_LOOP_RATE of 50. The daemon then steps down 40, 25, 20,
+  # 10 Hz and logs the rate granted (event=stream_rate_granted; docs/ARDUPILOT.md).
   stream_rate_hz: 50.0
   # NAMED_VALUE_FLOAT telemetry rate on both links [Hz].
   telemetry_rate_hz: 2.0

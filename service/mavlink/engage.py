@@ -3,9 +3,20 @@
 The rule (docs/MAVLINK.md, "Engagement"): auto_engage engages a *disarmed*
 vehicle (select GUIDED, then arm), or completes arming one that is already in
 GUIDED. It never changes the mode of an armed vehicle, and it never re-selects
-GUIDED after the vehicle left it during the attempt: the transport cannot tell
-the operator's mode switch from any other, and the safe reading is always that
-someone took the vehicle over.
+GUIDED after the vehicle left it during the attempt: the safe reading of a mode
+switch is that someone took the vehicle over.
+
+With one exception, which is the autopilot itself starting. ArduPilot reports
+INITIALISING while it starts, accepts (and reports) a mode set then, and when its
+start-up ends applies its INITIAL_MODE (MANUAL), overwriting it; a moment later
+the first reading of the RC mode switch can set a mode once more (seen on Rover
+SITL: INITIALISING, MANUAL 1.3 s after boot, a GUIDED set then overwritten by
+MANUAL 0.4 s later; docs/ARDUPILOT.md). So after INITIALISING was seen nothing is
+sent until the vehicle has reported the same mode in
+:data:`STARTUP_SETTLE_HEARTBEATS` heartbeats in a row (its start-up is over; it
+cannot be armed for tens of seconds anyway), and a switch out of GUIDED back to
+another mode before that is the start-up's, not a pilot's: the attempt goes on.
+Any switch out of GUIDED after that is the pilot's.
 
 :class:`EngagementWatch` sees every HEARTBEAT of one attempt (not only the ones
 the retry loop happens to wake for), so a GUIDED -> MANUAL -> ... sequence
@@ -16,7 +27,13 @@ from __future__ import annotations
 
 import enum
 
+from neurotrack.link.ardupilot import INITIALISING
+
 from ..transports.base import TransportError, VehicleStatus
+
+#: After INITIALISING, the vehicle has come up once this many heartbeats in a row
+#: (about 3 s at ArduPilot's 1 Hz) report one mode.
+STARTUP_SETTLE_HEARTBEATS = 3
 
 
 class EngageRefusedError(TransportError):
@@ -26,7 +43,7 @@ class EngageRefusedError(TransportError):
 class EngageStep(enum.Enum):
     """What an engagement attempt does next."""
 
-    WAIT = "wait"  # no heartbeat yet: send nothing until the vehicle's state is known
+    WAIT = "wait"  # no heartbeat yet, or the vehicle is starting: send nothing
     SET_GUIDED = "set_guided"
     ARM = "arm"
     DONE = "done"
@@ -39,28 +56,42 @@ class EngagementWatch:
     the attempt starts first), then :meth:`next_step` before sending anything.
     """
 
-    __slots__ = ("refusal", "seen_guided")
+    __slots__ = ("_last_mode", "_same_mode", "refusal", "seen_guided", "starting")
 
     def __init__(self) -> None:
         self.seen_guided = False
+        self.starting = False  # INITIALISING seen, and the mode has not settled since
         self.refusal: str | None = None
+        self._last_mode: str | None = None
+        self._same_mode = 0  # heartbeats in a row in the current mode
 
     def observe(self, status: VehicleStatus) -> None:
         """Take one heartbeat's status into account (the first refusal sticks)."""
         if self.refusal is not None:
             return
-        if status.armed and not status.guided:
+        self._count(status.mode_name)
+        if status.mode_name == INITIALISING:
+            self.starting = True
+        elif status.armed and not status.guided:
             self.refusal = (
                 f"the vehicle is armed in {status.mode_name}: auto_engage never changes "
                 "the mode of an armed vehicle"
             )
-        elif self.seen_guided and not status.guided:
+        elif status.guided:
+            self.seen_guided = True
+        elif self.starting:
+            self.seen_guided = False  # the start-up overwrote it: not a pilot
+            if self._same_mode >= STARTUP_SETTLE_HEARTBEATS:
+                self.starting = False  # settled: from now on a switch is the pilot's
+        elif self.seen_guided:
             self.refusal = (
                 f"the vehicle left GUIDED for {status.mode_name} during engagement: "
                 "auto_engage never re-selects GUIDED after the operator left it"
             )
-        elif status.guided:
-            self.seen_guided = True
+
+    def _count(self, mode: str) -> None:
+        self._same_mode = self._same_mode + 1 if mode == self._last_mode else 1
+        self._last_mode = mode
 
     def next_step(self, status: VehicleStatus | None) -> EngageStep:
         """What to send now, given the latest status.
@@ -70,8 +101,8 @@ class EngagementWatch:
         """
         if self.refusal is not None:
             raise EngageRefusedError(self.refusal)
-        if status is None:
-            return EngageStep.WAIT
+        if status is None or status.mode_name == INITIALISING or self.starting:
+            return EngageStep.WAIT  # unknown, or starting: a mode set now would be undone
         if status.engaged:
             return EngageStep.DONE
         return EngageStep.ARM if status.guided else EngageStep.SET_GUIDED

@@ -15,11 +15,15 @@ Out: SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_BODY_NED (8) with type_mask 1511
 ignore the velocity), vx = v, yaw_rate = -w (``neurotrack.frames``).
 
 Stream rates: ArduPilot streams at 1 Hz unless asked. After the first heartbeat we
-send SET_MESSAGE_INTERVAL for LOCAL_POSITION_NED and ATTITUDE, and
-:class:`StreamRateMonitor` asks again whenever the observed rate falls below
-``min_rate_fraction`` of the request (a GCS overwrote it), when the autopilot's
-boot time goes backwards (it rebooted), when its heartbeat returns after a gap and
-when the wire reconnects (a TCP autopilot restarted, a serial device back).
+send SET_MESSAGE_INTERVAL for LOCAL_POSITION_NED and ATTITUDE at ``stream_rate_hz``;
+a DENIED answer (the rate is too fast for the autopilot's scheduler) steps that
+stream down (40, 25, 20, 10 Hz) until one is accepted, and the granted rate is
+logged once (``event=stream_rate_granted``). :class:`StreamRateMonitor` asks again
+whenever the observed rate falls below ``min_rate_fraction`` of the granted one (a
+GCS overwrote it), when the autopilot's boot time goes backwards (it rebooted),
+when its heartbeat returns after a gap and when the wire reconnects (a TCP
+autopilot restarted, a serial device back). :attr:`MavlinkTransport.pose_rate_hz`
+is the rate at which positions actually arrive.
 
 Engagement (``engage``, only with ``auto_engage``): DO_SET_MODE GUIDED, then ARM,
 each retried every ``engage_retry_s`` until HEARTBEAT shows it (an ACK is never
@@ -38,6 +42,7 @@ import contextlib
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -71,10 +76,11 @@ from ..transports.base import (
 from .engage import EngagementWatch, EngageRefusedError, EngageStep
 from .link import MavlinkLink, MavMessage
 from .statustext import StatustextAssembler
-from .streams import StreamRateMonitor
+from .streams import StreamGrant, StreamRateMonitor
 
 log = logging.getLogger(__name__)
 
+_ACK_WAIT_S = 2.0  # a SET_MESSAGE_INTERVAL unanswered this long is taken as lost [clock s]
 POSE_STREAMS = (mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink2.MAVLINK_MSG_ID_ATTITUDE)
 _CLOSED = object()
 
@@ -91,7 +97,8 @@ class MavlinkTransportOptions:
         url: the autopilot link: a MAVLink link URL, or one already parsed (config).
         autopilot_system: the autopilot's sysid; poses from anyone else are rejected.
         autopilot_component: the autopilot's compid.
-        stream_rate_hz: the LOCAL_POSITION_NED / ATTITUDE rate to request [Hz].
+        stream_rate_hz: the LOCAL_POSITION_NED / ATTITUDE rate to request first [Hz];
+            a DENIED rate steps down (:data:`.streams.RATE_LADDER_HZ`).
         auto_engage: engage() may set GUIDED and arm; otherwise it sends nothing.
         signing_key: 32-byte MAVLink 2 signing key, or None.
         clock: the daemon clock [s] (stamps, rate measurement).
@@ -188,6 +195,8 @@ class MavlinkTransport(Transport):
         self._origin: tuple[float, float, float] | None = None
         self._last_origin_request_s: float | None = None
         self._t0_s = self._clock()
+        # SET_MESSAGE_INTERVAL requests awaiting their COMMAND_ACK: (msg_id, sent at)
+        self._interval_requests: deque[tuple[int, float]] = deque()
         self._pump: asyncio.Task[None] | None = None
         self._engagement: EngagementWatch | None = None  # the engage() attempt in progress
 
@@ -338,9 +347,43 @@ class MavlinkTransport(Transport):
             await asyncio.sleep(0.05)
 
     def _request_interval(self, msg_id: int) -> None:
-        interval_us = float(interval_us_for(self.options.stream_rate_hz))
+        interval_us = float(interval_us_for(self._streams.rate_for(msg_id)))
         self.counters.bump("stream_requests")
+        now = self._clock()
+        while self._interval_requests and now - self._interval_requests[0][1] > _ACK_WAIT_S:
+            self._interval_requests.popleft()  # never answered: forget it
+        self._interval_requests.append((msg_id, now))
         self._command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), interval_us)
+
+    def _on_interval_result(self, accepted: bool) -> None:
+        """A SET_MESSAGE_INTERVAL answer: ArduPilot answers a link's commands in order,
+        so it belongs to the oldest request still waiting."""
+        if not self._interval_requests:
+            return
+        msg_id, _ = self._interval_requests.popleft()
+        grant = self._streams.on_result(msg_id, accepted)
+        if grant is not None:
+            self._report_grant(grant)
+
+    def _report_grant(self, grant: StreamGrant) -> None:
+        name = mavlink2.mavlink_map[grant.msg_id].msgname
+        denied = ", ".join(f"{r:g}" for r in grant.denied_hz)
+        if grant.granted_hz is None:
+            log.warning("event=stream_rate_denied stream=%s asked_hz=%g denied_hz=%s: poses "
+                        "stay at the autopilot's default rate", name, grant.asked_hz, denied)
+            return
+        log.info("event=stream_rate_granted stream=%s rate_hz=%g asked_hz=%g denied_hz=%s",
+                 name, grant.granted_hz, grant.asked_hz, denied or "-")
+
+    @property
+    def pose_rate_hz(self) -> float:
+        """LOCAL_POSITION_NED arrivals per second over the last window [Hz] (measured)."""
+        return self._streams.observed_rate_hz(mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                                              self._clock())
+
+    def granted_rate_hz(self, msg_id: int) -> float | None:
+        """The rate the autopilot accepted for a stream [Hz] (None before, or never)."""
+        return self._streams.granted_hz(msg_id)
 
     def _maybe_request_origin(self, now: float) -> None:
         if self._origin is not None or self._last_heartbeat_s is None:
@@ -478,7 +521,16 @@ class MavlinkTransport(Transport):
             self._put(LinkNotice(text.text, text.severity, now))
 
     def _on_command_ack(self, msg: MavMessage, now: float) -> None:
-        if msg.result != mavlink2.MAV_RESULT_ACCEPTED:
+        target = (getattr(msg, "target_system", 0), getattr(msg, "target_component", 0))
+        if target not in ((0, 0), (self.options.source_system, self.options.source_component)):
+            return  # another client's answer (a GCS on the same link)
+        accepted = msg.result == mavlink2.MAV_RESULT_ACCEPTED
+        if msg.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._on_interval_result(accepted)  # a DENIED rate is negotiated, not an error
+            if not accepted:
+                self.counters.bump("stream_rates_denied")
+            return
+        if not accepted:
             self.counters.bump("commands_refused")
             log.info("autopilot refused command %d (result %d)", msg.command, msg.result)
 

@@ -69,8 +69,8 @@ def upload_mission(obs: Observer, items: Sequence[tuple[int, float, float]],
     raise TimeoutError("ArduPilot did not finish the mission upload")
 
 def wait_ready(obs: Observer, sim_s: float = 90.0, *, ardupilot: bool = True) -> None:
-    """Until the EKF has its origin (and, on ArduPilot, home and SIMSTATE): the
-    vehicle can be armed soon.
+    """Until the vehicle has started (no longer INITIALISING) and the EKF has its origin
+    (and, on ArduPilot, home and SIMSTATE): the vehicle can be armed soon.
 
     ArduPilot refuses arming for its first 20-40 simulated seconds (EKF, GPS);
     GPS_GLOBAL_ORIGIN answers a request only once the origin is set. Arming can
@@ -85,6 +85,9 @@ def wait_ready(obs: Observer, sim_s: float = 90.0, *, ardupilot: bool = True) ->
             obs.request_message(mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
             if ardupilot:
                 obs.request_message(mavlink2.MAVLINK_MSG_ID_HOME_POSITION)
+        hb = obs.last_heartbeat()
+        if hb is None or hb.mode == "INITIALISING":
+            return False  # a mode set now would be overwritten when start-up ends
         if not ardupilot:
             return obs.origin is not None
         return obs.origin is not None and obs.home is not None and obs.truth != []

@@ -14,6 +14,7 @@ import csv
 import math
 import re
 import subprocess
+import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -93,9 +94,14 @@ def daemon_rig(dist: ArduPilotDist, workdir: Path, *, model: str, speedup: float
             tap.start()
             daemon = DaemonProcess(daemon_dir or workdir / "daemon", tap.url, speedup,
                                    auto_engage=auto_engage, edits=dict(edits or {}))
-        if daemon is not None and daemon_first:
+        if daemon is not None and tap is not None and daemon_first:
             daemon.start()
             daemon.wait_log(r"event=opening", "daemon start-up")
+            deadline = time.monotonic() + 30.0
+            while tap.connections == 0:  # its line is open before ArduPilot starts
+                assert daemon.alive(), daemon.log_text()[-2000:]
+                assert time.monotonic() < deadline, "the daemon never connected"
+                time.sleep(0.01)
         observer.start()  # ArduPilot's clock starts with this connection to SERIAL0
         if not daemon_first:
             op.wait_ready(observer)

@@ -47,6 +47,7 @@ class Heartbeat:
     boot: int
     custom_mode: int
     armed: bool
+    system_status: int = 0  # MAV_STATE: 1 BOOT, 2 CALIBRATING, 3 STANDBY, 4 ACTIVE
 
     @property
     def mode(self) -> str:
@@ -270,7 +271,7 @@ class Observer:
     def _on_heartbeat(self, msg: Any) -> None:
         self._check_streams()
         self.heartbeats.append(Heartbeat(time.monotonic(), self.t_s, self._boot, msg.custom_mode,
-                                         bool(msg.base_mode & ARMED_FLAG)))
+                                         bool(msg.base_mode & ARMED_FLAG), msg.system_status))
 
     def _on_statustext(self, msg: Any) -> None:
         text = msg.text

@@ -9,8 +9,9 @@
   connection on SERIAL0 before its clock starts; SERIAL1 and SERIAL2 are further
   MAVLink ports (TCP base, base + 2, base + 3).
 * :class:`DaemonProcess` runs the real ``neurotrack run`` with the stock
-  ``deploy/neurotrack.yaml``, of which only the link URLs and the state folder are
-  changed (checked when the copy is written), and uploads with ``neurotrack upload``.
+  ``deploy/neurotrack.yaml``, of which only the link URLs are changed (checked when
+  the copy is written; the state folder is ``--state-dir``, as the systemd unit
+  gives it), and uploads with ``neurotrack upload``.
 
 Every process is started in its own session and killed with its group in
 ``close()``; on Linux the children also get SIGKILL if the test process dies, so
@@ -255,7 +256,7 @@ def stock_config_with(edits: Mapping[str, object]) -> str:
 class DaemonProcess:
     """The real ``neurotrack run`` against the SITL, with the stock config.
 
-    ``edits`` beyond the link URLs and the state folder are for the benchmark
+    ``edits`` beyond the link URLs are for the benchmark
     only (``link.stream_rate_hz`` for the issue's baseline, the cruise speed);
     the tier's tests use the stock file.
     """
@@ -286,14 +287,14 @@ class DaemonProcess:
 
     def write_config(self) -> Path:
         edits = {"link.url": self.link_url, "link.gcs_url": f"udpin:127.0.0.1:{self.gcs_port}",
-                 "storage.state_dir": str(self.state_dir), **self.edits}
+                 **self.edits}
         self.config_path.write_text(stock_config_with(edits))
         return self.config_path
 
     def start(self) -> None:
         self.workdir.mkdir(parents=True, exist_ok=True)
         argv = [sys.executable, "-m", "neurotrack", "run", "--config", str(self.write_config()),
-                "--speedup", f"{self.speedup:g}"]
+                "--state-dir", str(self.state_dir), "--speedup", f"{self.speedup:g}"]
         if self.auto_engage:
             argv.append("--auto-engage")
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from . import actions as op
 from .conftest import SPEEDUP
 from .flights import daemon_rig, wait_for_finish
 from .missions import ELL
@@ -22,9 +23,6 @@ from .procs import ArduPilotDist
 pytestmark = pytest.mark.timeout(900)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="issue 8 items 2 and 7: stream rate DENIED; ArduPilot's own "
-                          "INITIALISING -> MANUAL is taken for a pilot's takeover")
 def test_auto_engage_at_boot_outlasts_ardupilot_start_up_and_flies_the_stored_mission(
         ardupilot: ArduPilotDist, tmp_path: Path) -> None:
     daemon_dir = tmp_path / "daemon"
@@ -41,5 +39,6 @@ def test_auto_engage_at_boot_outlasts_ardupilot_start_up_and_flies_the_stored_mi
             "the daemon's line did not see ArduPilot start (the test did not test the case)")
         engaged = obs.engaged_at("GUIDED")
         assert engaged is not None
+        op.wait_ready(obs)  # the judge's frame: the EKF origin
         assert wait_for_finish(obs, ELL.waypoints_enu, after_s=engaged, sim_s=200.0), (
             rig.daemon.log_text()[-3000:])

@@ -1,7 +1,7 @@
 """Issue 8's acceptance on the real autopilot: missions flown with the stock config.
 
-The daemon runs with the stock ``deploy/neurotrack.yaml`` (only the link URLs and
-the state folder changed), the mission goes up with ``neurotrack upload`` and the
+The daemon runs with the stock ``deploy/neurotrack.yaml`` (only the link URLs changed;
+``--state-dir`` for its state), the mission goes up with ``neurotrack upload`` and the
 operator engages from a ground station (GUIDED, then arm). Verdicts come from
 ArduPilot's own reports on the observer's link: SIMSTATE (the simulator's true
 position) and, for the lat/lon mission, GLOBAL_POSITION_INT (where ArduPilot
@@ -28,10 +28,6 @@ pytestmark = pytest.mark.timeout(900)
 
 STOCK_CRUISE_MPS = 0.8
 PASS_M = 0.3
-STREAM_RATE_DENIED = pytest.mark.xfail(
-    strict=True, raises=AssertionError,
-    reason="issue 8 item 2: the stock link.stream_rate_hz 50 is DENIED by ArduPilot "
-           "(fastest 40 Hz at SCHED_LOOP_RATE 50) and the daemon does not step down")
 
 
 def _explain(flight: Flight) -> str:
@@ -40,7 +36,6 @@ def _explain(flight: Flight) -> str:
             f"daemon journal (tail):\n{flight.daemon_log[-2500:]}")
 
 
-@STREAM_RATE_DENIED
 @pytest.mark.parametrize("model", MODELS)
 def test_stock_config_passes_every_waypoint_of_the_square_and_stops_on_the_last(
         ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
@@ -54,9 +49,6 @@ def test_stock_config_passes_every_waypoint_of_the_square_and_stops_on_the_last(
     assert metrics.stop_distance_m <= PASS_M, _explain(flight)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="issue 8 items 2 and 7: stream rate DENIED; a first leg that is not "
-                          "ahead deadlocks a car and makes a skid pivot the wrong way first")
 @pytest.mark.parametrize("model", MODELS)
 def test_stock_config_flies_a_square_whose_first_leg_is_not_ahead(
         ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
@@ -71,7 +63,6 @@ def test_stock_config_flies_a_square_whose_first_leg_is_not_ahead(
     assert metrics.stop_distance_m <= PASS_M, _explain(flight)
 
 
-@STREAM_RATE_DENIED
 @pytest.mark.parametrize("model", MODELS)
 def test_stock_config_passes_every_lat_lon_waypoint_where_ardupilot_puts_it(
         ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
@@ -89,7 +80,6 @@ def test_stock_config_passes_every_lat_lon_waypoint_where_ardupilot_puts_it(
     assert metrics.stop_distance_m <= PASS_M, _explain(flight)
 
 
-@STREAM_RATE_DENIED
 @pytest.mark.parametrize("model", MODELS)
 def test_stock_config_cross_track_on_the_square_is_at_most_half_of_auto_s(
         ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:

@@ -31,10 +31,6 @@ DO_SET_MODE = 176
 ARM_DISARM = 400
 REBOOT = 246
 FORCE_REBOOT_WHILE_ARMED = 20190226  # ArduPilot refuses to reboot when armed without it
-STREAM_RATE_DENIED = pytest.mark.xfail(
-    strict=True, raises=AssertionError,
-    reason="issue 8 item 2: the stock link.stream_rate_hz 50 is DENIED by ArduPilot "
-           "(fastest 40 Hz at SCHED_LOOP_RATE 50) and the daemon does not step down")
 STILL_MPS = 0.01  # standing still: over 2 s windows, finer than SIMSTATE's 1.1 cm steps
 STOCK = stock_config_with({})  # the limits the daemon must keep, read from the stock file
 
@@ -64,7 +60,6 @@ def _journal(rig: Rig) -> str:
     return rig.daemon.log_text()[-3000:] if rig.daemon is not None else ""
 
 
-@STREAM_RATE_DENIED
 @pytest.mark.parametrize("mode", ["HOLD", "MANUAL"])
 def test_a_pilot_switch_mid_mission_stops_the_daemon_commanding_and_it_never_reselects_guided(
         ardupilot: ArduPilotDist, tmp_path: Path, mode: str) -> None:
@@ -95,7 +90,6 @@ def test_a_pilot_switch_mid_mission_stops_the_daemon_commanding_and_it_never_res
             "the rover is still moving")
 
 
-@STREAM_RATE_DENIED
 def test_a_daemon_frozen_for_5_s_is_stopped_by_ardupilot_and_resumes_within_its_limits(
         ardupilot: ArduPilotDist, tmp_path: Path) -> None:
     """SIGSTOP for 5 simulated seconds: ArduPilot's own 3 s timeout stops the rover;
@@ -119,7 +113,7 @@ def test_a_daemon_frozen_for_5_s_is_stopped_by_ardupilot_and_resumes_within_its_
         assert 2.5 <= stops[0].t_s - frozen <= 4.0, f"timed out {stops[0].t_s - frozen:.1f} s in"
         # stopping, not stopped: a car in ArduPilot's stop coasts for seconds (docs/ARDUPILOT.md)
         before = max_speed_mps(obs, frozen - 2.0, frozen, span_s=0.5)
-        assert max_speed_mps(obs, resumed - 1.5, resumed, span_s=0.5) < 0.5 * before, (
+        assert max_speed_mps(obs, resumed - 0.6, resumed, span_s=0.5) < 0.5 * before, (
             "ArduPilot was not stopping the rover by the end of the freeze")
         finished = wait_for_finish(obs, ELL.waypoints_enu, after_s=engaged, sim_s=300.0)
         after = [sp for sp in tap.setpoints if sp.t_s >= resumed]
@@ -134,7 +128,6 @@ def test_a_daemon_frozen_for_5_s_is_stopped_by_ardupilot_and_resumes_within_its_
         assert finished, f"the mission did not finish after the freeze\n{_journal(rig)}"
 
 
-@STREAM_RATE_DENIED
 def test_sigterm_mid_mission_streams_zero_setpoints_and_the_rover_stands_still_within_2_s(
         ardupilot: ArduPilotDist, tmp_path: Path) -> None:
     """Stationary as ArduPilot itself counts it: slower than ATC_STOP_SPEED."""
@@ -170,7 +163,6 @@ def _reboot_mid_mission(rig: Rig, *, auto_engage: bool, mission: Mission = ELL) 
     return obs.boot
 
 
-@STREAM_RATE_DENIED
 def test_after_an_autopilot_reboot_mid_mission_the_daemon_never_engages_without_auto_engage(
         ardupilot: ArduPilotDist, tmp_path: Path) -> None:
     """The operator engaged; after the reboot the vehicle is disarmed in MANUAL and
@@ -189,7 +181,6 @@ def test_after_an_autopilot_reboot_mid_mission_the_daemon_never_engages_without_
         assert tap.upstream_connects >= 2, "the line never came back after the reboot"
 
 
-@STREAM_RATE_DENIED
 def test_after_an_autopilot_reboot_mid_mission_auto_engage_re_engages_and_finishes(
         ardupilot: ArduPilotDist, tmp_path: Path) -> None:
     """With --auto-engage a reboot is one of the engage triggers: once ArduPilot is

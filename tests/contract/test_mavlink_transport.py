@@ -100,6 +100,25 @@ async def test_open_requests_position_and_attitude_at_the_configured_rate(make: 
         assert (msg.target_system, msg.target_component) == (1, 1)
 
 
+@pytest.mark.parametrize(("min_interval_us", "granted_hz", "asked_us"), [
+    (25_000.0, 40.0, [20_000, 25_000]),  # ArduPilot at SCHED_LOOP_RATE 50
+    (60_000.0, 10.0, [20_000, 25_000, 40_000, 50_000, 100_000]),  # a slow loop
+])
+async def test_a_denied_stream_rate_steps_down_to_the_fastest_the_autopilot_grants(
+        make: Make, caplog: pytest.LogCaptureFixture, min_interval_us: float, granted_hz: float,
+        asked_us: list[int]) -> None:
+    caplog.set_level("INFO", logger="neurotrack.service.mavlink.transport")
+    transport, peer = await make(fake={"min_interval_us": min_interval_us}, stream_rate_hz=50.0)
+    await wait_for(lambda: transport.granted_rate_hz(LPN) == granted_hz
+                   and transport.granted_rate_hz(ATT) == granted_hz, what="both granted")
+    for stream in (LPN, ATT):
+        assert [round(m.param2) for m in peer.interval_requests(stream)] == asked_us
+    grants = [r.getMessage() for r in caplog.records if "stream_rate_granted" in r.getMessage()]
+    assert len(grants) == 2  # once per stream
+    assert f"stream=LOCAL_POSITION_NED rate_hz={granted_hz:g} asked_hz=50" in "".join(grants)
+    assert transport.counters.extra.get("commands_refused", 0) == 0  # negotiated, not an error
+
+
 def test_re_requests_the_interval_when_a_gcs_lowers_the_rate() -> None:
     # On virtual time (tests/virtual_time.py): both ends read the loop's clock, so the
     # stream runs at exactly 20 Hz as the transport measures it, however busy the

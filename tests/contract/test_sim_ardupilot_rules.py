@@ -35,6 +35,7 @@ SPEEDUP = 10.0
 MASK_VX_YAWRATE = 1511  # BODY_NED: ignore position, vz, accel, yaw; use vx, vy, yaw_rate
 GUIDED = 15
 MANUAL = 0
+INITIALISING = 16
 KEY = bytes(range(32))
 
 
@@ -93,6 +94,11 @@ class Companion:
         ack = await self.recv("COMMAND_ACK", 5.0, lambda m: m.command == command)
         assert ack is not None, f"no COMMAND_ACK for command {command}"
         return ack
+
+    def request_message(self, msg_id: int) -> None:
+        """MAV_CMD_REQUEST_MESSAGE without waiting for its ACK (the reply may come first)."""
+        self.conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, msg_id,
+                                        0, 0, 0, 0, 0, 0)
 
     def setpoint(
         self, vx: float = 0.0, yaw_rate: float = 0.0, *, mask: int = MASK_VX_YAWRATE,
@@ -233,32 +239,67 @@ async def test_streams_start_at_1hz(rig_factory: Any) -> None:
     assert all(950 <= g <= 1100 for g in gaps), gaps
 
 
-async def test_message_interval_of_50hz_is_honoured(rig_factory: Any) -> None:
+async def test_gps_global_origin_comes_only_when_asked(rig_factory: Any) -> None:
     rig = await rig_factory()
-    ack = await rig.companion.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 20_000)
+    assert await rig.companion.recv("GPS_GLOBAL_ORIGIN", 2.5 / SPEEDUP) is None
+    rig.companion.request_message(49)
+    assert await rig.companion.recv("GPS_GLOBAL_ORIGIN", 2.0) is not None
+
+
+async def test_reboot_is_refused_while_armed_and_done_when_disarmed(rig_factory: Any) -> None:
+    rig = await rig_factory()
+    await rig.engage()
+    ack = await rig.companion.command(mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1)
+    assert ack.result == mavlink.MAV_RESULT_FAILED
+    assert rig.sim.plant.boot_count == 0
+    await rig.companion.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    ack = await rig.companion.command(mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    assert rig.sim.plant.boot_count == 1
+    rig.companion.drain()
+    hb = await rig.companion.recv("HEARTBEAT", 5.0)
+    assert hb is not None
+    assert (hb.custom_mode, hb.base_mode & 128) == (MANUAL, 0)
+
+
+async def test_message_interval_of_40hz_is_honoured(rig_factory: Any) -> None:
+    rig = await rig_factory()
+    ack = await rig.companion.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 25_000)
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED
     msgs = await rig.companion.collect("LOCAL_POSITION_NED", 2.0 / SPEEDUP)
     stamps = [m.time_boot_ms for m in msgs][2:]
     rate_hz = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-3)
-    assert 45.0 <= rate_hz <= 51.0, rate_hz
+    assert 36.0 <= rate_hz <= 41.0, rate_hz
 
 
-async def test_message_interval_above_50hz_is_denied(rig_factory: Any) -> None:
+async def test_message_interval_above_40hz_is_denied_with_ardupilots_text(
+        rig_factory: Any) -> None:
+    """SCHED_LOOP_RATE 50 (Rover's default): 50 Hz is too fast, as on ArduPilot SITL."""
     rig = await rig_factory()
-    ack = await rig.companion.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 19_000)
+    ack = await rig.companion.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 20_000)
     assert ack.result == mavlink.MAV_RESULT_DENIED
+    assert await rig.companion.wait_text(
+        "Requested rate for message ID 32 too fast. Increase SCHED_LOOP_RATE", 2.0)
     msgs = await rig.companion.collect("LOCAL_POSITION_NED", 2.5 / SPEEDUP)
     assert len(msgs) <= 3  # still 1 Hz
+
+
+async def test_a_faster_sched_loop_rate_grants_a_faster_stream(rig_factory: Any) -> None:
+    rig = await rig_factory(sched_loop_rate_hz=100)  # at most 1000 / (1250 // 100) = 83 Hz
+    ack = await rig.companion.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 20_000)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    ack = await rig.companion.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 11_000)
+    assert ack.result == mavlink.MAV_RESULT_DENIED
 
 
 async def test_rates_reset_after_reboot(rig_factory: Any) -> None:
     reboot = Fault("reboot", at_s=3.0, downtime_s=1.0)
     rig = await rig_factory(faults=FaultSchedule((reboot,)), start=Pose(2.0, 1.0, 0.5))
     await rig.engage()
-    ack = await rig.companion.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 20_000)
+    ack = await rig.companion.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 25_000)
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED
     fast = await rig.companion.collect("LOCAL_POSITION_NED", 0.5 / SPEEDUP)
-    assert len(fast) >= 10
+    assert len(fast) >= 8
     await rig.sleep_sim(max(0.0, 4.5 - rig.t_s))
     rig.companion.drain()
     hb = await rig.companion.recv("HEARTBEAT", 3.0)
@@ -380,7 +421,7 @@ async def test_no_setpoint_for_3s_stops_the_rover_with_statustext(rig_factory: A
     await rig.sleep_sim(2.5)
     assert rig.sim.plant.state.v == pytest.approx(1.0, abs=1e-3)  # still going at 2.5 s
     assert not rig.companion.text_seen("target not received")
-    assert await rig.companion.wait_text("target not received last 3.0 secs, stopping", 2.0)
+    assert await rig.companion.wait_text("target not received last 3secs, stopping", 2.0)
     await rig.sleep_sim(1.0)
     assert rig.sim.plant.state.v == pytest.approx(0.0, abs=1e-6)
     assert rig.t_s - last_s >= 3.0
@@ -389,10 +430,13 @@ async def test_no_setpoint_for_3s_stops_the_rover_with_statustext(rig_factory: A
 async def test_setpoints_are_ignored_until_the_ekf_origin_is_set(rig_factory: Any) -> None:
     rig = await rig_factory(origin_delay_s=3.0)
     await rig.engage()
+    rig.companion.request_message(49)
     assert await rig.companion.recv("GPS_GLOBAL_ORIGIN", 1.0 / SPEEDUP) is None
     rig.companion.setpoint(1.0, 0.0)
     await rig.sleep_sim(0.3)
     assert rig.sim.plant.state.x == 0.0
+    await rig.sleep_sim(max(0.0, 3.1 - rig.t_s))
+    rig.companion.request_message(49)
     origin = await rig.companion.recv("GPS_GLOBAL_ORIGIN", 5.0)
     assert origin is not None
     assert origin.latitude == round(-35.363262 * 1e7)
@@ -515,6 +559,8 @@ async def test_a_mode_set_during_start_up_can_be_overwritten_when_start_up_ends(
     rig_factory: Any,
 ) -> None:
     rig = await rig_factory(mode_reset_s=2.0)
+    hb = await rig.companion.recv("HEARTBEAT", 3.0)
+    assert hb.custom_mode == INITIALISING  # starting, as ArduPilot reports it
     ack = await rig.companion.command(mavlink.MAV_CMD_DO_SET_MODE, 1, GUIDED)
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED  # the ACK says yes ...
     assert rig.sim.plant.mode == "GUIDED"

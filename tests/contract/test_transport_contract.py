@@ -257,7 +257,8 @@ class FakeAutopilot(TransportPeer):
     honours it if ``honour_intervals``), DO_SET_MODE and ARM (refusing the first
     ``arm_refusals`` arms with ACK FAILED + STATUSTEXT, ignoring the first
     ``silent_mode_ignores`` mode sets after ACKing them, as a booting vehicle
-    does), REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN); streams LOCAL_POSITION_NED +
+    does; DENYING intervals shorter than ``min_interval_us``, as ArduPilot's
+    scheduler does), REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN); streams LOCAL_POSITION_NED +
     ATTITUDE of ``pose`` if ``stream`` (1 Hz until asked otherwise). Its periods and
     boot clock run on ``monotonic`` (the loop's clock under a virtual-time loop).
     """
@@ -274,6 +275,7 @@ class FakeAutopilot(TransportPeer):
         honour_intervals: bool = True,
         arm_refusals: int = 0,
         silent_mode_ignores: int = 0,
+        min_interval_us: float = 0.0,
         monotonic: Callable[[], float] = time.monotonic,
     ) -> None:
         self._port = port
@@ -285,6 +287,7 @@ class FakeAutopilot(TransportPeer):
         self.honour_intervals = honour_intervals
         self.arm_refusals = arm_refusals
         self.silent_mode_ignores = silent_mode_ignores
+        self.min_interval_us = min_interval_us
         self.mode = 0  # MANUAL
         self.armed = False
         self.pose = Pose(0.0, 0.0, 0.0)
@@ -400,6 +403,9 @@ class FakeAutopilot(TransportPeer):
 
     def _command(self, msg: Any) -> None:
         if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            if 0 < msg.param2 < self.min_interval_us:
+                self._ack(msg, mavlink.MAV_RESULT_DENIED)
+                return
             if self.honour_intervals and msg.param2 > 0:
                 self.intervals_s[int(msg.param1)] = msg.param2 / 1e6
                 self._next_send.pop("pose", None)  # the new rate applies at once

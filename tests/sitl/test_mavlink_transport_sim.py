@@ -52,6 +52,32 @@ async def test_against_the_simulator_a_pilot_switch_to_manual_ends_engagement_fo
         await transport.close()
 
 
+async def test_against_the_simulator_engage_outlasts_the_vehicle_s_own_start_up() -> None:
+    # The vehicle starts as ArduPilot does (--mode-reset: INITIALISING for 1.3 s, a
+    # mode set then is accepted and overwritten by MANUAL) and refuses arming for 3 s:
+    # auto_engage waits out INITIALISING, selects GUIDED once the vehicle is up and arms.
+    speedup = 2.0
+    transport = MavlinkTransport(mavlink_options(auto_engage=True, engage_retry_s=0.3))
+    opening = asyncio.create_task(transport.open())
+    await wait_for(lambda: transport.link.local_port is not None)
+    vehicle = VehicleConfig(url=f"udpout:127.0.0.1:{transport.link.local_port}",
+                            mode_reset_s=1.3, arm_delay_s=3.0)
+    sim = Simulator(SimOptions(vehicle=vehicle, speedup=speedup), ScaledClock(speedup))
+    stop = asyncio.Event()
+    running = asyncio.create_task(sim.run(stop))
+    try:
+        await asyncio.wait_for(opening, 30.0)
+        assert transport.vehicle_status is not None
+        assert transport.vehicle_status.mode_name == "INITIALISING"
+        await asyncio.wait_for(transport.engage(), 30.0)
+        assert sim.clock.now() >= 3.0
+        assert (sim.plant.mode, sim.plant.armed) == ("GUIDED", True)
+    finally:
+        stop.set()
+        await asyncio.wait_for(running, 10.0)
+        await transport.close()
+
+
 async def test_against_the_simulator_engage_outlasts_arm_refusals_and_left_turns_left() -> None:
     transport = MavlinkTransport(mavlink_options(auto_engage=True, engage_retry_s=0.5))
     opening = asyncio.create_task(transport.open())

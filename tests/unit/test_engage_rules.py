@@ -35,8 +35,8 @@ def test_nothing_is_sent_before_the_vehicle_state_is_known() -> None:
 
 
 def test_a_vehicle_that_never_reached_guided_is_asked_again() -> None:
-    # A booting vehicle ACKs GUIDED and stays in MANUAL: not a pilot action, retry.
-    watch = run(status("MANUAL", False), status("MANUAL", False), status("INITIALISING", False))
+    # A vehicle that ACKs GUIDED and stays in MANUAL: not a pilot action, retry.
+    watch = run(status("MANUAL", False), status("MANUAL", False), status("MANUAL", False))
     assert watch.next_step(status("MANUAL", False)) is EngageStep.SET_GUIDED
 
 
@@ -58,3 +58,38 @@ def test_arming_by_someone_else_in_manual_during_the_attempt_ends_it() -> None:
     watch = run(status("MANUAL", False), status("MANUAL", True))
     with pytest.raises(EngageRefusedError, match="armed in MANUAL"):
         watch.next_step(status("MANUAL", True))
+
+
+# ------------------------------------------------------- the autopilot's own start-up
+
+
+def test_no_mode_command_goes_to_a_vehicle_that_is_still_initialising() -> None:
+    watch = run(status("INITIALISING", False))
+    assert watch.next_step(status("INITIALISING", False)) is EngageStep.WAIT
+
+
+def test_after_initialising_nothing_is_sent_until_the_mode_has_settled() -> None:
+    watch = run(status("INITIALISING", False), status("MANUAL", False))
+    assert watch.next_step(status("MANUAL", False)) is EngageStep.WAIT
+    watch.observe(status("MANUAL", False))
+    watch.observe(status("MANUAL", False))  # three heartbeats in MANUAL: it is up
+    assert watch.next_step(status("MANUAL", False)) is EngageStep.SET_GUIDED
+
+
+def test_the_start_up_s_own_switches_out_of_guided_are_not_a_takeover() -> None:
+    # ArduPilot SITL: a GUIDED accepted while INITIALISING, MANUAL when start-up ends,
+    # a GUIDED accepted then, MANUAL again from the RC mode switch's first reading
+    watch = run(status("INITIALISING", False), status("GUIDED", False), status("MANUAL", False),
+                status("GUIDED", False), status("MANUAL", False), status("MANUAL", False),
+                status("MANUAL", False))
+    assert watch.refusal is None
+    assert watch.next_step(status("MANUAL", False)) is EngageStep.SET_GUIDED
+    watch.observe(status("GUIDED", False))
+    assert watch.next_step(status("GUIDED", False)) is EngageStep.ARM
+
+
+def test_once_the_start_up_has_settled_a_switch_out_of_guided_is_the_pilot_s() -> None:
+    watch = run(status("INITIALISING", False), *[status("MANUAL", False)] * 3,
+                status("GUIDED", False), status("HOLD", False))
+    with pytest.raises(EngageRefusedError, match="left GUIDED for HOLD"):
+        watch.next_step(status("HOLD", False))

@@ -52,3 +52,82 @@ def test_monitor_tolerates_a_rate_just_above_the_fraction() -> None:
     assert monitor.poll(9.0) == []
     feed(monitor, LPN, 8.0, 10.0, 20.0)
     assert monitor.poll(19.0) == [LPN]
+
+
+# ------------------------------------------------------------------ negotiation
+
+
+def test_each_denial_steps_one_rung_down_and_asks_again_at_once() -> None:
+    monitor = StreamRateMonitor([LPN], rate_hz=50.0)
+    monitor.force(0.0)
+    assert monitor.poll(0.0) == [LPN]
+    asked = [monitor.rate_for(LPN)]
+    for t in (0.1, 0.2):
+        assert monitor.on_result(LPN, accepted=False) is None
+        assert monitor.poll(t) == [LPN]
+        asked.append(monitor.rate_for(LPN))
+    assert asked == [50.0, 40.0, 25.0]
+
+
+def test_the_granted_rate_is_reported_once_with_what_was_denied() -> None:
+    monitor = StreamRateMonitor([LPN, ATT], rate_hz=50.0)
+    monitor.force(0.0)
+    monitor.poll(0.0)
+    assert monitor.on_result(LPN, accepted=False) is None
+    monitor.poll(0.1)
+    grant = monitor.on_result(LPN, accepted=True)
+    assert grant is not None
+    assert (grant.asked_hz, grant.granted_hz, grant.denied_hz) == (50.0, 40.0, (50.0,))
+    assert monitor.granted_hz(LPN) == 40.0
+    assert monitor.on_result(LPN, accepted=True) is None  # the same answer again: no news
+    assert monitor.granted_hz(ATT) is None  # each stream negotiates for itself
+
+
+def test_a_stream_denied_on_every_rung_stays_on_the_last_and_is_not_asked_again() -> None:
+    monitor = StreamRateMonitor([LPN], rate_hz=50.0, rerequest_interval_s=0.5)
+    monitor.force(0.0)
+    monitor.poll(0.0)
+    for t in (0.1, 0.2, 0.3, 0.4):
+        monitor.on_result(LPN, accepted=False)
+        monitor.poll(t)
+    grant = monitor.on_result(LPN, accepted=False)
+    assert grant is not None
+    assert grant.granted_hz is None
+    assert grant.denied_hz == (50.0, 40.0, 25.0, 20.0, 10.0)
+    feed(monitor, LPN, 1.0, 0.0, 30.0)  # the autopilot's default 1 Hz
+    assert all(monitor.poll(t) == [] for t in (5.0, 10.0, 29.0))
+
+
+def test_a_slow_stream_is_judged_against_the_granted_rate_not_the_asked_one() -> None:
+    monitor = StreamRateMonitor([LPN], rate_hz=50.0, rerequest_interval_s=2.0)
+    monitor.force(0.0)
+    monitor.poll(0.0)
+    monitor.on_result(LPN, accepted=False)
+    monitor.poll(0.0)
+    monitor.on_result(LPN, accepted=True)  # 40 Hz granted
+    feed(monitor, LPN, 40.0, 0.0, 10.0)
+    assert monitor.poll(9.0) == []  # 40 Hz is all of 40, though only 80 % of 50
+    feed(monitor, LPN, 15.0, 10.0, 20.0)  # a GCS lowered it
+    assert monitor.poll(19.0) == [LPN]
+    assert monitor.rate_for(LPN) == 40.0  # asked again at the granted rate
+
+
+def test_after_a_reboot_the_stream_is_asked_again_at_its_granted_rung() -> None:
+    monitor = StreamRateMonitor([LPN], rate_hz=50.0)
+    monitor.force(0.0)
+    monitor.poll(0.0)
+    monitor.on_result(LPN, accepted=False)
+    monitor.poll(0.1)
+    monitor.on_result(LPN, accepted=True)
+    monitor.force(50.0)  # the autopilot rebooted: it forgot the rate, not its loop rate
+    assert monitor.poll(50.0) == [LPN]
+    assert monitor.rate_for(LPN) == 40.0
+
+
+def test_a_rate_below_the_ladder_is_the_only_rung() -> None:
+    monitor = StreamRateMonitor([LPN], rate_hz=5.0)
+    monitor.force(0.0)
+    monitor.poll(0.0)
+    grant = monitor.on_result(LPN, accepted=False)
+    assert grant is not None
+    assert grant.denied_hz == (5.0,)

@@ -17,8 +17,8 @@ def _lines(caplog: pytest.LogCaptureFixture) -> list[str]:
 def test_a_text_is_printed_with_its_time_and_severity(caplog: pytest.LogCaptureFixture) -> None:
     echo = TextEcho(logging.getLogger(LOGGER))
     with caplog.at_level(logging.INFO, logger=LOGGER):
-        echo(9.739, 4, "target not received last 3.0 secs, stopping")
-    assert _lines(caplog) == ["t=9.739 STATUSTEXT (warning) target not received last 3.0 secs, "
+        echo(9.739, 4, "target not received last 3secs, stopping")
+    assert _lines(caplog) == ["t=9.739 STATUSTEXT (warning) target not received last 3secs, "
                               "stopping"]
 
 
