@@ -23,7 +23,9 @@ achieved speed-up, and the daemon's pose ages and missed ticks while tracking.
 
 A cruise speed other than the stock 0.8 m/s sets ``path.cruise_speed_mps`` and, if
 needed, ``limits.max_speed_mps`` to it (the config refuses a cruise above the
-speed limit). Needs ArduPilot's SITL (``$ARDUPILOT_SITL`` or ``../shared/ardupilot``).
+speed limit). ``--set link.stream_rate_hz=50`` flies the stock config (the daemon
+negotiates 40 Hz itself since issue 8 item 2). Needs ArduPilot's SITL
+(``$ARDUPILOT_SITL`` or ``../shared/ardupilot``); without it, it says so and exits 0.
 """
 
 from __future__ import annotations
@@ -179,9 +181,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--keep", type=Path, help="keep the run folders here")
     args = parser.parse_args(argv)
     dist = find_ardupilot()
-    if isinstance(dist, str):
-        print(dist, file=sys.stderr)
-        return 2
+    if isinstance(dist, str):  # `make bench` runs every script: skip, do not fail
+        print(f"bench_ardupilot skipped: {dist}")
+        return 0
     mission = MISSIONS[args.mission]
     sets = _parse_sets(args.set)
     with tempfile.TemporaryDirectory(prefix="bench-ardupilot-") as scratch:

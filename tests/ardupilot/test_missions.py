@@ -95,3 +95,24 @@ def test_stock_config_cross_track_on_the_square_is_at_most_half_of_auto_s(
     assert ours_m.cross_track_rms_m <= 0.5 * theirs_m.cross_track_rms_m, (
         f"neurotrack {ours_m.cross_track_rms_m:.3f} m vs AUTO "
         f"{theirs_m.cross_track_rms_m:.3f} m\n{_explain(ours)}")
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="issue 8 item 7 (path start): with the first leg 90 degrees off the "
+                          "rover's heading, cross-track RMS was 0.29 m against AUTO's 0.51 m "
+                          "(car) and 0.15 m (skid) (docs/ARDUPILOT.md)")
+@pytest.mark.parametrize("model", MODELS)
+def test_stock_config_cross_track_is_at_most_half_of_auto_s_with_the_first_leg_not_ahead(
+        ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
+    ours = fly_daemon(ardupilot, tmp_path / "daemon", model=model, speedup=SPEEDUP,
+                      mission=SQUARE_EAST, cruise_mps=STOCK_CRUISE_MPS)
+    theirs = fly_auto(ardupilot, tmp_path / "auto", model=model, speedup=SPEEDUP,
+                      mission=SQUARE_EAST, cruise_mps=STOCK_CRUISE_MPS)
+    ours_m, theirs_m = ours.metrics(), theirs.metrics()
+    assert theirs.finished, "ArduPilot's AUTO did not finish"
+    assert theirs_m is not None
+    assert ours.finished, _explain(ours)
+    assert ours_m is not None
+    assert ours_m.cross_track_rms_m <= 0.5 * theirs_m.cross_track_rms_m, (
+        f"neurotrack {ours_m.cross_track_rms_m:.3f} m vs AUTO "
+        f"{theirs_m.cross_track_rms_m:.3f} m\n{_explain(ours)}")
