@@ -137,6 +137,7 @@ class SafetyConfig:
 
 
 ON_START = ("hold", "resume", "restart")
+MISSION_SOURCES = ("daemon", "autopilot")
 
 
 @dataclass(frozen=True)
@@ -144,6 +145,7 @@ class MissionConfig:
     """What a (re)started daemon does with the mission it finds (the restart rules)."""
 
     on_start: str = "hold"  # hold | resume | restart (service/control/engagement.py)
+    source: str = "daemon"  # daemon (uploaded to 1/191) | autopilot (its own mission, 1/1)
 
 
 @dataclass(frozen=True)
@@ -391,6 +393,13 @@ def _check_cross(config: Config, urls: list[LinkUrl], problems: list[ConfigProbl
     if config.mission.on_start not in ON_START:
         problems.append(ConfigProblem("mission.on_start", (
             f"must be one of {', '.join(ON_START)}, got {config.mission.on_start!r}")))
+    if config.mission.source not in MISSION_SOURCES:
+        problems.append(ConfigProblem("mission.source", (
+            f"must be one of {', '.join(MISSION_SOURCES)}, got {config.mission.source!r}")))
+    elif config.mission.source == "autopilot" and urls and urls[0].kind != "mavlink":
+        problems.append(ConfigProblem("mission.source", (
+            f"autopilot needs a MAVLink autopilot link, but link.url is {config.link.url!r}: "
+            "use mission.source: daemon (missions uploaded to the daemon)")))
     if config.storage.log_level not in LOG_LEVELS:
         problems.append(ConfigProblem("storage.log_level", (
             f"must be one of {', '.join(LOG_LEVELS)}, got {config.storage.log_level!r}")))

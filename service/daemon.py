@@ -58,6 +58,7 @@ from .mavlink.progress import MissionProgress, MissionView
 from .mavlink.replay import ReplayWindow, window_for, write_snapshot
 from .mavlink.telemetry import StatusSnapshot, Telemetry
 from .mavlink.transport import MavlinkTransport
+from .mission.follower import AutopilotMission, Followed
 from .mission.model import Mission
 from .mission.pathcheck import path_problem
 from .mission.progress import Progress, ProgressStore, mission_fingerprint
@@ -89,6 +90,10 @@ SHUTDOWN_STOP_PERIOD_S = 0.02  # real seconds between them
 CLOSE_TIMEOUT_S = 0.3  # real seconds allowed for closing links on the way out
 ENGAGE_TIMEOUT_S = 60.0  # real seconds one engage attempt may take
 REBOOT_GAP_S = 1.5  # clock seconds without a heartbeat (1 Hz) that can mean a reboot
+#: Uploads, clears and set-current to 1/191 while the daemon follows the autopilot.
+FOLLOWING = ("mission.source is autopilot: the daemon drives the autopilot's own mission; "
+             "upload to the autopilot (1/1) and set its current item there")
+NO_AUTOPILOT_MISSION_YET = "the autopilot's mission has not been downloaded yet"
 MISSION_CLOCK = time.monotonic  # the mission server's time: real seconds (see below)
 # A state change is logged at the level its STATUSTEXT severity means.
 SEVERITY_LEVEL = {Severity.ERROR: logging.ERROR, Severity.WARNING: logging.WARNING,
@@ -153,6 +158,7 @@ class Daemon:
         self.control: ControlSurface = build_control(config, defer_builds=True)
         self.live.attach(self.control)
         self.params: ParamServer | None = None
+        self.follower: AutopilotMission | None = None  # mission.source: autopilot
         self.ftp = FtpRefuser(config.link.system_id, config.link.component_id)
         self.stats = LoopStats()
         self.notifier = notifier or Notifier()
@@ -198,6 +204,7 @@ class Daemon:
         # Real monotonic time, not the daemon clock: the mission protocol's peer (our
         # upload CLI, MAVProxy, a GCS) runs in real time even in accelerated SITL, so
         # the 250 ms item timeout and the give-up must not shrink by --speedup.
+        following = self.config.mission.source == "autopilot"
         try:
             server = MissionServer(
                 store=MissionStore(self.config.storage.mission_path), origin=lambda: self.origin,
@@ -205,13 +212,48 @@ class Daemon:
                 system_id=self.config.link.system_id,
                 component_id=self.config.link.component_id,
                 check=self._path_problem, executor=self._checker,
-                save_executor=self._mission_writes)
+                save_executor=self._mission_writes,
+                refuse_changes=FOLLOWING if following else None)
         except MissionStoreError as exc:
             raise InitializationError(f"stored mission is unusable: {exc}") from exc
+        if following:
+            self.control.set_mission((), 0, absent=NO_AUTOPILOT_MISSION_YET)
         current = server.current
         if current is not None and not current.is_empty:
             self._reload(current)
         return server
+
+    def _follow_autopilot(self, link: MavlinkLink) -> None:
+        """``mission.source: autopilot``: download and follow the autopilot's mission."""
+        ids = (self.config.link.system_id, self.config.link.component_id)
+        autopilot = (self.config.link.autopilot_system, self.config.link.autopilot_component)
+        follower = AutopilotMission(send=link.send, clock=MISSION_CLOCK,
+                                    origin=lambda: self.origin, on_mission=self._on_followed,
+                                    check=self._path_problem, executor=self._checker,
+                                    own_ids=ids, autopilot=autopilot)
+        link.add_handler(lambda msg, _link: follower.handle(msg))
+        self.follower = follower
+
+    def _on_followed(self, followed: Followed) -> None:
+        """The autopilot's mission changed (or could not be driven): as if uploaded, under
+        the same engage and restart rules (the first one found is the stored one)."""
+        mission = followed.mission
+        if self.missions is not None:
+            self.missions.show(mission)
+        if followed.reason is not None:  # said at once, whatever the vehicle's mode
+            bad = "not drivable" in followed.reason or "could not be read" in followed.reason
+            self._notify(f"neurotrack: {followed.reason}"[:200],
+                         int(Severity.WARNING if bad else Severity.INFO))
+        else:
+            self._notify(f"neurotrack: following the autopilot's mission: "
+                         f"{len(mission.waypoints_enu)} waypoints from item "
+                         f"{mission.start_seq}", int(Severity.INFO))
+        if followed.first and not mission.is_empty:
+            self._reload(mission)
+        elif followed.first:
+            self._load_mission(mission, MissionOrigin.STORED, absent=followed.reason)
+        else:
+            self._on_mission(mission, absent=followed.reason)
 
     def _path_problem(self, mission: Mission) -> tuple[int, str] | None:
         """The upload check, with the path settings in force (a worker thread runs it)."""
@@ -234,12 +276,14 @@ class Daemon:
             start, rejoin = (start, False) if resumed is None else (resumed, True)
         self._load_mission(mission, MissionOrigin.STORED, start, rejoin)
         self._progress_wp = start
+        source = ("the autopilot" if self.config.mission.source == "autopilot"
+                  else self.config.storage.mission_path)
         _log.info("event=mission_reloaded waypoints=%d start_seq=%d start=%d on_start=%s "
-                  "path=%s", len(waypoints), mission.start_seq, start, on_start.value,
-                  self.config.storage.mission_path)
+                  "path=%s", len(waypoints), mission.start_seq, start, on_start.value, source)
 
     def _load_mission(self, mission: Mission, origin: MissionOrigin = MissionOrigin.COMMANDED,
-                      start: int | None = None, rejoin: bool = False) -> bool:
+                      start: int | None = None, rejoin: bool = False,
+                      absent: str | None = None) -> bool:
         """Hand a mission to the loop and to the progress report (empty = cleared).
 
         Args:
@@ -247,13 +291,14 @@ class Daemon:
             origin: found at start-up, or commanded since (the restart rules).
             start: the waypoint to start from (default: the mission's current item).
             rejoin: rejoin the leg ending at ``start`` at its nearest point (a resume).
+            absent: with nothing to drive, why (the state's reason).
 
         Returns:
             True if auto_engage should engage the vehicle now.
         """
         start = mission.start_index if start is None else start
         if mission.is_empty:
-            want = self.control.set_mission((), 0, (), (), origin)
+            want = self.control.set_mission((), 0, (), (), origin, absent=absent)
             self._mission_seqs = ()
             self._mission_view = MissionView()
         else:
@@ -303,6 +348,8 @@ class Daemon:
         _log.info("event=state new=waiting reason=%r", self.control.reason)
         if isinstance(self.transport, MavlinkTransport):
             self.links.append(self.transport.link)
+            if self.config.mission.source == "autopilot":
+                self._follow_autopilot(self.transport.link)
         if self.config.link.gcs_url is not None:
             gcs = self._gcs_link()
             await gcs.open()
@@ -446,9 +493,9 @@ class Daemon:
             self.params.handle(msg, link)
         self.ftp.handle(msg, link)
 
-    def _on_mission(self, mission: Mission) -> None:
+    def _on_mission(self, mission: Mission, absent: str | None = None) -> None:
         waypoints = () if mission.is_empty else mission.waypoints_enu
-        want_engage = self._load_mission(mission)
+        want_engage = self._load_mission(mission, absent=absent)
         self._progress_wp = None  # a new mission: its progress is written whatever it was
         self._save_progress(mission.start_index)
         _log.info("event=mission_loaded waypoints=%d start_seq=%d state=%s", len(waypoints),
@@ -495,6 +542,8 @@ class Daemon:
         while not stop.is_set():
             if self.missions is not None:
                 self.missions.poll(MISSION_CLOCK())
+            if self.follower is not None:
+                self.follower.poll(MISSION_CLOCK())
             await asyncio.sleep(period)  # real time, like the mission server's clock
 
     async def _engage_loop(self, stop: asyncio.Event) -> None:

@@ -258,6 +258,7 @@ class SafetyMonitor:
         self.stop_reason: StopReason | None = None
         self.vehicle: VehicleStatus | None = None
         self.has_mission = False
+        self.absent: str | None = None  # why there is no mission, if known
         self.mission_finished = False
         self.finished_by: StopReason | None = None  # what ended the mission, if it ended
         self._finished: tuple[str, Severity] = ("mission finished", Severity.NOTICE)
@@ -276,13 +277,21 @@ class SafetyMonitor:
         return self.engagement.on_vehicle(status, rebooted)
 
     def on_mission(self, has_mission: bool,
-                   origin: MissionOrigin = MissionOrigin.COMMANDED) -> bool:
+                   origin: MissionOrigin = MissionOrigin.COMMANDED,
+                   absent: str | None = None) -> bool:
         """A new mission (True) or a cleared one (False) was loaded.
+
+        Args:
+            has_mission: there is a waypoint to drive to.
+            origin: found at start-up or commanded since (the restart rules).
+            absent: without a mission, why (the reason while idle, and the detail of a
+                stop it causes; default "no mission").
 
         Returns:
             True if auto_engage should engage the vehicle now (the engage rules).
         """
         self.has_mission = has_mission
+        self.absent = absent if absent and not has_mission else None
         self.mission_finished = False
         self.finished_by = None
         return self.engagement.on_mission(origin, has_mission)
@@ -409,7 +418,9 @@ class SafetyMonitor:
     def _update_tracking(self, now: float, pose_stamp_s: float | None,
                          rejection: str | None) -> None:
         if not self.has_mission:
-            self.stop(StopReason.MISSION_CLEARED, now)
+            detail = None if self.absent is None else (
+                f"{StopReason.MISSION_CLEARED.value}: {self.absent}")
+            self.stop(StopReason.MISSION_CLEARED, now, detail)
         elif not self.pose_fresh(now, pose_stamp_s):
             detail = None if rejection is None else f"{StopReason.STALE_POSE.value}: {rejection}"
             self.stop(StopReason.STALE_POSE, now, detail)
@@ -417,7 +428,7 @@ class SafetyMonitor:
     def _update_at_rest(self, now: float, pose_stamp_s: float | None) -> None:
         resting = self.state in (State.IDLE, State.WAITING)  # not HOLDING
         if not self.has_mission:
-            self._go(State.IDLE, "no mission", now)
+            self._go(State.IDLE, self.absent or "no mission", now)
             return
         if self.mission_finished:
             if resting:

@@ -118,7 +118,7 @@ class ControlSurface(Protocol):
                     options: Sequence[WaypointOptions] | None = None,
                     seqs: Sequence[int] | None = None,
                     origin: MissionOrigin = MissionOrigin.COMMANDED,
-                    rejoin: bool = False) -> bool: ...
+                    rejoin: bool = False, absent: str | None = None) -> bool: ...
 
     def engage_reason(self, now: float) -> str | None: ...
 
@@ -228,7 +228,7 @@ class ControlLoop:
                     options: Sequence[WaypointOptions] | None = None,
                     seqs: Sequence[int] | None = None,
                     origin: MissionOrigin = MissionOrigin.COMMANDED,
-                    rejoin: bool = False) -> bool:
+                    rejoin: bool = False, absent: str | None = None) -> bool:
         """Load a mission (empty = cleared); a running one is taken over without a jump.
 
         Args:
@@ -239,6 +239,7 @@ class ControlLoop:
                 count.
             origin: found at start-up (STORED) or commanded since (the restart rules).
             rejoin: start by rejoining the leg ending at ``start_index`` (a resume).
+            absent: without waypoints, why there is nothing to drive (the reason shown).
 
         Returns:
             True if auto_engage should engage the vehicle now.
@@ -246,7 +247,7 @@ class ControlLoop:
         tracking = self.safety.state is State.TRACKING
         has = self.reference.set_mission(waypoints_enu, start_index, tracking, options, seqs,
                                          rejoin)
-        return self.safety.on_mission(has, origin)
+        return self.safety.on_mission(has, origin, absent)
 
     def retune(self, rover_limits: RoverLimits, safety: SafetyParams, path_limits: PathLimits,
                max_lead_m: float) -> bool:

@@ -127,6 +127,14 @@ mission:
   # on, from rest; restart = it starts again from its first waypoint. (Like ArduPilot's
   # MIS_RESTART; docs/DAEMON.md, "Engage and restart rules".)
   on_start: hold
+  # Which mission the daemon drives. daemon = the one uploaded to the daemon itself
+  # (component 1/191: neurotrack upload, MAVProxy --target-component 191); autopilot =
+  # the autopilot's own mission (1/1), uploaded as usual from QGroundControl, Mission
+  # Planner or MAVProxy `wp load`, downloaded and followed by the daemon (changes seen
+  # within 5 s; MAVLink links only). The default is daemon: the companion drives only
+  # what was given to it, never a mission left in the autopilot for AUTO
+  # (docs/MISSIONS.md, "Following the autopilot's mission").
+  source: daemon
 
 storage:
   # Mission store (mission.json) and run logs (runs/run-<UTC>.csv). Left unset, it

@@ -220,6 +220,7 @@ class MissionServer:
         check: Callable[[Mission], tuple[int, str] | None] | None = None,
         executor: Executor | None = None,
         save_executor: Executor | None = None,
+        refuse_changes: str | None = None,
     ) -> None:
         self._store = store
         self._writer: LatestWriter[Mission] = LatestWriter(store.save, save_executor)
@@ -234,7 +235,8 @@ class MissionServer:
         self._clock = clock
         self._ids = (system_id, component_id)
         self._timeouts = timeouts or TransferTimeouts()
-        self._current: Mission | None = store.load()
+        self.refuse_changes = refuse_changes
+        self._current: Mission | None = None if refuse_changes else store.load()
         self._upload: _Upload | None = None
         self._check = check
         self._executor = executor
@@ -262,6 +264,19 @@ class MissionServer:
     def current(self) -> Mission | None:
         """The active mission (None if none was ever stored)."""
         return self._current
+
+    def show(self, mission: Mission) -> None:
+        """Serve ``mission`` to downloads (``refuse_changes``: the daemon follows another
+        source's mission and shows it here); nothing is stored or handed on."""
+        self._current = mission
+
+    def _refused(self, link: ReplyLink, peer: Peer, what: str) -> bool:
+        """With ``refuse_changes``: refuse ``what`` (DENIED, STATUSTEXT why); True if so."""
+        if self.refuse_changes is None:
+            return False
+        self._text(link, f"mission {what} refused: {self.refuse_changes}")
+        self._ack(link, peer, RESULT_DENIED)
+        return True
 
     @property
     def upload_in_progress(self) -> bool:
@@ -349,7 +364,8 @@ class MissionServer:
                 self._upload = None
                 self._finish(up.link, up.peer, up.count, RESULT_OPERATION_CANCELLED, now,
                              f"mission upload timed out at item {up.expected}")
-        self._follow_origin()
+        if self.refuse_changes is None:  # (a followed mission is the follower's to convert)
+            self._follow_origin()
         horizon = self._timeouts.default_s * (self._timeouts.retries + 1)
         self._done = {p: d for p, d in self._done.items() if now - d.at_s < horizon}
         self._downloads = {p: d for p, d in self._downloads.items() if now - d[1] < horizon}
@@ -383,6 +399,8 @@ class MissionServer:
         now = self._clock()
         if not is_mission_type(msg.mission_type):
             self._ack(link, peer, RESULT_UNSUPPORTED, msg.mission_type)
+            return
+        if self._refused(link, peer, "upload"):
             return
         if self._busy_for(peer, link):
             self._text(link, "mission: another upload is in progress")
@@ -569,6 +587,8 @@ class MissionServer:
         if not (is_mission_type(msg.mission_type) or msg.mission_type == MISSION_TYPE_ALL):
             self._ack(link, peer, RESULT_UNSUPPORTED, msg.mission_type)
             return
+        if self._refused(link, peer, "clear"):
+            return
         if self._busy_for(peer, link):
             self._text(link, "mission: another upload is in progress")
             self._ack(link, peer, RESULT_DENIED)
@@ -603,6 +623,10 @@ class MissionServer:
         when the interval is over, the latest one winning.
         """
         mission = self._pending_current or self._latest or EMPTY_MISSION
+        if self.refuse_changes is not None:
+            self._text(link, f"mission set-current refused: {self.refuse_changes}")
+            self._send_current(link, mission)
+            return False
         try:
             updated = mission.with_start(seq)
         except MissionRejectedError as exc:

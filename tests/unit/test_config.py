@@ -206,3 +206,13 @@ def test_a_gain_error_carries_the_gain_and_the_problem_as_data() -> None:
         load_config(None, {"controller.k2": -1.0})
     assert [(p.key, p.message) for p in config_error.value.problems] == [
         ("controller.k2", "must be > 0, got -1.0")]
+
+
+def test_following_the_autopilots_mission_needs_a_mavlink_link() -> None:
+    assert load_config(None, {"mission.source": "autopilot"}).mission.source == "autopilot"
+    with pytest.raises(ConfigError) as info:
+        load_config(None, {"mission.source": "autopilot", "link.url": "can:virtual:x"})
+    assert info.value.keys == ("mission.source",)
+    assert "use mission.source: daemon" in str(info.value)
+    with pytest.raises(ConfigError, match=r"mission\.source: must be one of daemon, autopilot"):
+        load_config(None, {"mission.source": "gcs"})

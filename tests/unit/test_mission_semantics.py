@@ -177,3 +177,39 @@ def test_a_path_error_names_the_item_by_its_seq_as_ground_stations_count() -> No
     problem = path_problem(build_mission(reversal, None, 1e4), LIMITS)
     assert problem is not None
     assert "at item 3," in problem[1]  # the seq, not the waypoint's index (1)
+
+
+def test_a_server_following_another_source_refuses_changes_and_shows_that_mission(
+        tmp_path: Path) -> None:
+    why = "mission.source is autopilot: upload to the autopilot (1/1)"
+    store = MissionStore(tmp_path / "mission.json")
+    store.save(build_mission([wp(0, 0, 0), wp(1, 0, 5)], None, 1e4))  # an old daemon mission
+    got: list[object] = []
+    server = MissionServer(store=store, origin=lambda: None, on_mission=got.append,
+                           clock=lambda: 0.0, refuse_changes=why)
+    assert server.current is None  # the stored mission is not the one followed
+    sent: list[object] = []
+
+    class Link:
+        def send(self, msg: object) -> None:
+            sent.append(msg)
+
+    link, gcs = Link(), mav.MAVLink(None, srcSystem=255, srcComponent=190)
+
+    def feed(msg: object) -> None:
+        server.handle(gcs.decode(bytearray(msg.pack(gcs))), link)  # type: ignore[attr-defined]
+
+    for msg in (mav.MAVLink_mission_count_message(1, 191, 2, 0),
+                mav.MAVLink_mission_clear_all_message(1, 191, 0),
+                mav.MAVLink_mission_set_current_message(1, 191, 1)):
+        feed(msg)
+    acks = [m.type for m in sent if m.get_type() == "MISSION_ACK"]  # type: ignore[attr-defined]
+    assert acks == [mav.MAV_MISSION_DENIED, mav.MAV_MISSION_DENIED]
+    texts = [m.text for m in sent if m.get_type() == "STATUSTEXT"]  # type: ignore[attr-defined]
+    assert len(texts) >= 3
+    assert got == []
+    followed = build_mission([wp(0, 0, 0), wp(1, 3, 4), wp(2, 6, 0)], None, 1e4)
+    server.show(followed)
+    sent.clear()
+    feed(mav.MAVLink_mission_request_list_message(1, 191, 0))
+    assert [m.count for m in sent if m.get_type() == "MISSION_COUNT"] == [3]  # type: ignore[attr-defined]
