@@ -32,9 +32,7 @@ from .procs import ROOT, ArduPilotDist
 pytestmark = pytest.mark.timeout(900)
 
 MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
-# (link.stream_rate_hz 40: the stock 50 Hz is DENIED by ArduPilot until issue 8's
-# negotiated rates land; then this edit goes.)
-EDITS = {"mission.source": "autopilot", "link.stream_rate_hz": 40.0}
+EDITS = {"mission.source": "autopilot"}
 PASS_M = 0.5  # waypoints passed within this, by ArduPilot's GLOBAL_POSITION_INT
 NOTICE_S = 5.0  # the issue's bound on noticing a change while not tracking [real s]
 CRUISE_MPS = 0.8  # the stock path.cruise_speed_mps
