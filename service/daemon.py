@@ -358,7 +358,14 @@ class Daemon:
             each.add_handler(self._on_mavlink)
         self.telemetry = self._make_telemetry()
         if self.telemetry is not None:
-            self.progress = MissionProgress(self.links, self.telemetry.send_text)
+            # Mission progress goes to ground stations on the GCS link only: on the
+            # autopilot's link ArduPilot would forward it to every ground station next to
+            # its own MISSION_CURRENT (another seq, from 1/1), and MAVProxy, which does
+            # not tell components apart there, would announce both in turn.
+            autopilot = (self.transport.link if isinstance(self.transport, MavlinkTransport)
+                         else None)
+            self.progress = MissionProgress([each for each in self.links if each is not autopilot],
+                                            self.telemetry.send_text)
             self.progress.set_mission(self._mission_view)
             link = self.config.link
             self.params = ParamServer(self.live.table, value=self.live.value, set=self.live.set,

@@ -1,7 +1,8 @@
 """Mission progress as a ground station shows it: MISSION_CURRENT and MISSION_ITEM_REACHED.
 
 The daemon drives its missions itself, so it reports their progress as an
-autopilot reports its own, from its component (1/191), on every MAVLink link:
+autopilot reports its own, from its component (1/191), on the links it is given
+(the daemon gives it its ground-station link, not the autopilot's):
 
 * MISSION_CURRENT once a second and at once on any change: ``seq`` is the item
   being driven to, numbered as ground stations number items (the mission seq: an
