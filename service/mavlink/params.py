@@ -17,12 +17,22 @@ What a ground station's parameter editor (QGroundControl, Mission Planner, MAVPr
   one also gets a STATUSTEXT (INFO) saying when it takes effect. A PARAM_SET of a
   name we do not have gets a STATUSTEXT naming it (no PARAM_VALUE: there is none).
 
+Floods cost no ticks: a set is checked as a whole configuration (0.95 ms a set, a
+list 0.24 ms, on this machine: ``python benchmarks/bench_params.py``), so PARAM_SET
+is taken at most :data:`SET_BURST` at once and
+:data:`SET_RATE_HZ` a second, a list at most once per :data:`LIST_INTERVAL_S` per
+link and reads at most :data:`READ_RATE_HZ` a second; the rest are dropped and
+counted (``dropped``). A ground station that set a value and got no PARAM_VALUE
+sends the set again, as QGroundControl and MAVProxy do.
+
 A plain class fed ``handle(msg, link)`` from the link's handlers; the link's
 per-message containment (:mod:`.link`) guards it like every other handler.
 """
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
@@ -33,6 +43,10 @@ from ..parameters import Param, ParamRefusedError, ParamTable
 __all__ = ["ParamLink", "ParamServer"]
 
 PARAM_TYPE = mavlink2.MAV_PARAM_TYPE_REAL32  # 9: every value is a float
+SET_BURST = 20  # PARAM_SETs taken at once (a ground station loading a parameter file)
+SET_RATE_HZ = 10.0  # and then a second
+READ_RATE_HZ = 100.0  # PARAM_REQUEST_READs a second (burst as many)
+LIST_INTERVAL_S = 1.0  # a PARAM_REQUEST_LIST per link at most this often
 SEVERITY_WARNING = mavlink2.MAV_SEVERITY_WARNING
 SEVERITY_INFO = mavlink2.MAV_SEVERITY_INFO
 _BROADCAST = 0
@@ -52,6 +66,24 @@ def _param_id(raw: Any) -> str:
     return text.split("\x00", 1)[0].strip()
 
 
+class TokenBucket:
+    """At most ``burst`` at once and ``rate_hz`` a second after that."""
+
+    def __init__(self, burst: float, rate_hz: float, clock: Callable[[], float]) -> None:
+        self.burst, self.rate_hz, self._clock = burst, rate_hz, clock
+        self._tokens, self._at = burst, clock()
+
+    def take(self) -> bool:
+        """True if one more may pass now."""
+        now = self._clock()
+        self._tokens = min(self.burst, self._tokens + (now - self._at) * self.rate_hz)
+        self._at = now
+        if self._tokens < 1.0:
+            return False
+        self._tokens -= 1.0
+        return True
+
+
 class ParamServer:
     """Serves ``table``'s parameters (see the module docstring).
 
@@ -64,12 +96,14 @@ class ParamServer:
         send_text: sends a STATUSTEXT (text, severity) on the given links.
         system_id: our system id.
         component_id: our component id (191).
+        clock: monotonic time [s], for the flood limits.
     """
 
     def __init__(self, table: ParamTable, *, value: Callable[[Param], float],
                  set: Callable[[Param, float], str], links: Sequence[ParamLink],
                  send_text: Callable[[str, int, Sequence[ParamLink]], None],
-                 system_id: int = 1, component_id: int = 191) -> None:
+                 system_id: int = 1, component_id: int = 191,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.table = table
         self._value = value
         self._set = set
@@ -78,6 +112,11 @@ class ParamServer:
         self._ids = (system_id, component_id)
         self.sets_accepted = 0
         self.sets_refused = 0
+        self.dropped = 0
+        self._clock = clock
+        self._sets = TokenBucket(SET_BURST, SET_RATE_HZ, clock)
+        self._reads = TokenBucket(READ_RATE_HZ, READ_RATE_HZ, clock)
+        self._listed: dict[int, float] = {}  # id(link) -> when it was last sent the list
 
     def handle(self, msg: Any, link: ParamLink) -> None:
         """Process one received message (ignored unless parameter protocol for us)."""
@@ -86,18 +125,28 @@ class ParamServer:
             return
         target = (msg.target_system, msg.target_component)
         if kind == "PARAM_SET":
-            if target == self._ids:
+            if target == self._ids and self._allowed(self._sets.take()):
                 self._on_set(msg, link)
             return
         if target[0] != self._ids[0] or target[1] not in (self._ids[1], _BROADCAST):
             return
         if kind == "PARAM_REQUEST_LIST":
-            for each in self.table.params:
-                self._send_value(each, [link])
+            now = self._clock()
+            if self._allowed(now - self._listed.get(id(link), -math.inf) >= LIST_INTERVAL_S):
+                self._listed[id(link)] = now
+                for each in self.table.params:
+                    self._send_value(each, [link])
+            return
+        if not self._allowed(self._reads.take()):
             return
         requested = self._requested(msg)
         if requested is not None:
             self._send_value(requested, [link])
+
+    def _allowed(self, ok: bool) -> bool:
+        if not ok:
+            self.dropped += 1
+        return ok
 
     def _requested(self, msg: Any) -> Param | None:
         index = int(msg.param_index)

@@ -201,3 +201,30 @@ def test_a_path_change_while_tracking_rebuilds_the_path_from_the_rover(tmp_path:
     assert new.path.limits.cruise_speed_mps == 0.4
     start = new.path.sample(0.0)
     assert (start.x, start.y) == pytest.approx((pose.x, pose.y))  # from the rover
+
+
+def test_a_flood_of_sets_and_lists_is_cut_to_the_limits_and_counted(tmp_path: Path) -> None:
+    from neurotrack.service.mavlink.params import LIST_INTERVAL_S, SET_BURST, SET_RATE_HZ
+
+    rig = Rig(tmp_path)
+    now = [0.0]
+    server = ParamServer(rig.live.table, value=rig.live.value, set=rig.live.set,
+                         links=[rig.asker], send_text=lambda *a: None,
+                         clock=lambda: now[0])
+    for k in range(1000):  # one instant: a stranger's burst
+        value = 0.5 + 0.0001 * k
+        server.handle(_from_gcs(mavlink2.MAVLink_param_set_message(
+            1, 191, b"LIM_SPEED", value, 9)), rig.asker)
+        server.handle(_from_gcs(mavlink2.MAVLink_param_request_list_message(1, 191)),
+                      rig.asker)
+    assert server.sets_accepted + server.sets_refused == SET_BURST
+    assert server.dropped == 1000 - SET_BURST + 999  # the sets beyond, every list but one
+    now[0] = 1.0  # a second later: the rate's worth again, and one more list
+    for _ in range(100):
+        server.handle(_from_gcs(mavlink2.MAVLink_param_set_message(
+            1, 191, b"LIM_SPEED", 0.7, 9)), rig.asker)
+    assert server.sets_accepted + server.sets_refused == SET_BURST + int(SET_RATE_HZ)
+    now[0] += LIST_INTERVAL_S
+    before = len(rig.asker.messages)
+    server.handle(_from_gcs(mavlink2.MAVLink_param_request_list_message(1, 191)), rig.asker)
+    assert len(rig.asker.messages) - before == len(rig.live.table)  # the next list, in full
