@@ -26,6 +26,7 @@ between two retries is never missed. Pure logic: no I/O, no clock.
 from __future__ import annotations
 
 import enum
+from collections.abc import Sequence
 
 from neurotrack.link.ardupilot import INITIALISING
 
@@ -88,6 +89,15 @@ class EngagementWatch:
                 f"the vehicle left GUIDED for {status.mode_name} during engagement: "
                 "auto_engage never re-selects GUIDED after the operator left it"
             )
+
+    def begin(self, recent: Sequence[VehicleStatus]) -> None:
+        """Start the attempt from the latest heartbeats (oldest first): if the vehicle was
+        starting up among them, the attempt picks up its start-up from the last
+        INITIALISING on (so an attempt begun just after INITIALISING still waits for the
+        mode to settle); otherwise only the latest status counts."""
+        starts = [i for i, s in enumerate(recent) if s.mode_name == INITIALISING]
+        for status in recent[starts[-1]:] if starts else recent[-1:]:
+            self.observe(status)
 
     def _count(self, mode: str) -> None:
         self._same_mode = self._same_mode + 1 if mode == self._last_mode else 1

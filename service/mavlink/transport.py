@@ -73,7 +73,7 @@ from ..transports.base import (
     TransportError,
     VehicleStatus,
 )
-from .engage import EngagementWatch, EngageRefusedError, EngageStep
+from .engage import STARTUP_SETTLE_HEARTBEATS, EngagementWatch, EngageRefusedError, EngageStep
 from .link import MavlinkLink, MavMessage
 from .statustext import StatustextAssembler
 from .streams import StreamGrant, StreamRateMonitor
@@ -187,6 +187,9 @@ class MavlinkTransport(Transport):
         self._heartbeat_seen = asyncio.Event()
         self._status_changed = asyncio.Event()
         self._status: VehicleStatus | None = None
+        # the latest heartbeats, so an engage attempt begun just after the vehicle's
+        # start-up still sees it (engage.EngagementWatch.begin)
+        self._recent_status: deque[VehicleStatus] = deque(maxlen=STARTUP_SETTLE_HEARTBEATS)
         self._last_heartbeat_s: float | None = None
         # the latest ATTITUDE: (yaw_ned [rad], our stamp [s], its time_boot_ms [ms])
         self._attitude: tuple[float, float, int] | None = None
@@ -281,8 +284,7 @@ class MavlinkTransport(Transport):
             log.info("auto_engage is off: waiting for the operator to select GUIDED and arm")
             return
         watch = EngagementWatch()
-        if self._status is not None:
-            watch.observe(self._status)
+        watch.begin(tuple(self._recent_status))
         self._engagement = watch
         try:
             await self._engage(watch)
@@ -422,6 +424,7 @@ class MavlinkTransport(Transport):
             stamp_s=now,
             custom_mode=mode,
         )
+        self._recent_status.append(self._status)
         if self._engagement is not None:
             self._engagement.observe(self._status)
         self._put(self._status)

@@ -78,7 +78,11 @@ OCTAGON = Mission("octagon", (
 # interrupted on the first leg cannot be mistaken for one that has finished.
 ELL = Mission("ell", ((0.0, 0.0), (0.0, 30.0), (10.0, 30.0)))
 
-MISSIONS = {m.name: m for m in (SQUARE, SQUARE_EAST, OCTAGON, ELL)}
+# Far enough for the geodesy to matter: 20 m north, then 300 m north-east, as lat/lon.
+# A WGS-84 tangent plane and ArduPilot's sphere put that end ~0.7 m apart here.
+LONG_LEG = Mission("long_leg", ((0.0, 0.0), (0.0, 20.0), (212.0, 232.0)), frame="global")
+
+MISSIONS = {m.name: m for m in (SQUARE, SQUARE_EAST, OCTAGON, ELL, LONG_LEG)}
 
 
 def write_local_wpl(path: Path, home: GeoPoint, points_enu: Sequence[tuple[float, float]]) -> Path:

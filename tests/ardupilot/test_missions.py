@@ -21,7 +21,7 @@ import pytest
 from .conftest import SPEEDUP
 from .flights import Flight, fly_auto, fly_daemon
 from .judge import waypoints_passed_in_order
-from .missions import OCTAGON, SQUARE, SQUARE_EAST
+from .missions import LONG_LEG, OCTAGON, SQUARE, SQUARE_EAST
 from .procs import MODELS, ArduPilotDist
 
 pytestmark = pytest.mark.timeout(900)
@@ -78,6 +78,20 @@ def test_stock_config_passes_every_lat_lon_waypoint_where_ardupilot_puts_it(
     metrics = flight.metrics()
     assert metrics is not None
     assert metrics.stop_distance_m <= PASS_M, _explain(flight)
+
+
+def test_a_lat_lon_waypoint_300_m_away_is_reached_where_ardupilots_frame_puts_it(
+        ardupilot: ArduPilotDist, tmp_path: Path) -> None:
+    """Issue 8 item 4 on the real autopilot: 300 m out, a WGS-84 tangent plane and
+    ArduPilot's sphere place the waypoint 0.81 m apart at this latitude, so the daemon
+    passes it within 0.3 m (judged by GLOBAL_POSITION_INT) only with ArduPilot's rule."""
+    flight = fly_daemon(ardupilot, tmp_path, model="rover", speedup=SPEEDUP, mission=LONG_LEG,
+                        cruise_mps=STOCK_CRUISE_MPS)
+    assert flight.finished, _explain(flight)
+    assert flight.engage_s is not None
+    fused = [s for s in flight.observer.fused_track() if s.t_s >= flight.engage_s]
+    assert waypoints_passed_in_order(fused, LONG_LEG.waypoints_enu, PASS_M) == 2, (
+        _explain(flight))
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -93,3 +93,18 @@ def test_once_the_start_up_has_settled_a_switch_out_of_guided_is_the_pilot_s() -
                 status("GUIDED", False), status("HOLD", False))
     with pytest.raises(EngageRefusedError, match="left GUIDED for HOLD"):
         watch.next_step(status("HOLD", False))
+
+
+def test_an_attempt_begun_just_after_initialising_still_waits_for_the_mode_to_settle() -> None:
+    watch = EngagementWatch()
+    watch.begin([status("INITIALISING", False), status("MANUAL", False)])
+    assert watch.next_step(status("MANUAL", False)) is EngageStep.WAIT
+    watch.observe(status("MANUAL", False))
+    watch.observe(status("MANUAL", False))  # the third in a row
+    assert watch.next_step(status("MANUAL", False)) is EngageStep.SET_GUIDED
+
+
+def test_an_attempt_takes_no_account_of_the_pilot_s_earlier_switches() -> None:
+    watch = EngagementWatch()
+    watch.begin([status("GUIDED", False), status("MANUAL", False), status("MANUAL", False)])
+    assert watch.next_step(status("MANUAL", False)) is EngageStep.SET_GUIDED
