@@ -6,13 +6,18 @@ answer makes it wait out the FTP timeout (measured: 11.7 s before MAVProxy 1.8.7
 asked with PARAM_REQUEST_LIST). The daemon serves no files, so it answers every FTP
 request addressed to it with the protocol's NAK, ``ERR_UnknownCommand``; MAVProxy
 then gives up on FTP and asks for the list within a second
-(``tests/sitl/test_mavproxy_interop.py``).
+(``tests/sitl/test_mavproxy_interop.py``). At most :data:`NAK_RATE_HZ` NAKs go out a
+second (a flood of requests costs no more); MAVProxy needs one.
 """
 
 from __future__ import annotations
 
 import struct
+import time
+from collections.abc import Callable
 from typing import Any, Protocol
+
+from .params import TokenBucket
 
 __all__ = ["FtpRefuser"]
 
@@ -20,6 +25,7 @@ OP_NAK = 129
 ERR_UNKNOWN_COMMAND = 7
 _HEADER = struct.Struct("<HBBBBBBI")  # seq, session, opcode, size, req_opcode, burst, pad, offset
 PAYLOAD_LEN = 251
+NAK_RATE_HZ = 20.0
 
 
 class FtpLink(Protocol):
@@ -32,8 +38,10 @@ class FtpLink(Protocol):
 class FtpRefuser:
     """NAKs every MAVLink FTP request addressed to (system_id, component_id)."""
 
-    def __init__(self, system_id: int = 1, component_id: int = 191) -> None:
+    def __init__(self, system_id: int = 1, component_id: int = 191,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self._ids = (system_id, component_id)
+        self._naks = TokenBucket(NAK_RATE_HZ, NAK_RATE_HZ, clock)
         self.refused = 0
 
     def handle(self, msg: Any, link: FtpLink) -> None:
@@ -46,7 +54,7 @@ class FtpRefuser:
         if len(payload) < _HEADER.size:
             return
         seq, session, opcode, *_ = _HEADER.unpack_from(payload)
-        if opcode >= OP_NAK - 1:  # an ACK or NAK, not a request
+        if opcode >= OP_NAK - 1 or not self._naks.take():  # an ACK or NAK; or a flood
             return
         reply = _HEADER.pack((seq + 1) & 0xFFFF, session, OP_NAK, 1, opcode, 0, 0, 0)
         body = reply + bytes([ERR_UNKNOWN_COMMAND])
