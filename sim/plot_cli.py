@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from neurotrack.closedloop import Trajectory
 
@@ -67,7 +68,7 @@ def _time_axes(fig: Any, spec: Any, ylabel: str, sharex: Any = None) -> Any:
     return ax
 
 
-def _finite(*cols: FloatArray) -> FloatArray:
+def _finite(*cols: FloatArray) -> npt.NDArray[np.bool_]:
     """Mask of rows where every given column is finite."""
     mask = np.ones(len(cols[0]), dtype=bool)
     for col in cols:
