@@ -20,6 +20,7 @@ named), 3 without matplotlib (after the table).
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 from dataclasses import dataclass
@@ -102,32 +103,47 @@ def build_preview(file: WaypointFile, config: Config, start: Pose | None = None)
     if math.isnan(pose.theta):
         pose = _facing_first(mission, pose.x, pose.y)
     reference = MissionReference(path_limits_of(config), config.path.max_lead_m)
-    if not reference.set_mission(mission.waypoints_enu, mission.start_index, keep_driving=False):
+    # As the daemon loads a mission (Daemon._load): its holds, acceptance radii and leg
+    # speeds shape the path, and its seqs name the items in a path error.
+    if not reference.set_mission(mission.waypoints_enu, mission.start_index, keep_driving=False,
+                                 options=mission.waypoint_options,
+                                 seqs=mission.waypoint_seqs):
         raise PreviewError(f"{file.source}: no waypoint to drive")
     failure = reference.begin(pose, resume=False)
     governor = reference.governor
     if failure is not None or governor is None:
-        raise PreviewError(f"{file.source}: the daemon could not drive it: {failure}")
+        raise PreviewError(f"{file.source}: the daemon could not drive it: "
+                           f"{file.in_file_terms(str(failure))}")
     seqs = mission.waypoint_seqs[mission.start_index:]
     return Preview(file, mission, pose, governor.path, seqs)
 
 
 def table(preview: Preview) -> str:
-    """One line per waypoint: where the path passes it, its speed and time there."""
+    """One line per waypoint: where the path passes it, its speed, time and hold there.
+
+    A time counts the holds at the waypoints before it (the rover waits there), not
+    its own; the header's duration counts them all.
+    """
     path = preview.path
     start = preview.start
+    holds = path.waypoint_hold_s[1:]  # [0] is the rover's start
+    max_speed = max([path.limits.cruise_speed_mps, *(
+        o.speed_mps for o in preview.mission.waypoint_options if o.speed_mps is not None)])
     lines = [
         f"{preview.file.source}: {len(preview.seqs)} waypoint"
         f"{'' if len(preview.seqs) == 1 else 's'} from ({start.x:.2f}, {start.y:.2f}) heading "
         f"{math.degrees(start.theta):.0f} deg: path {path.length_m:.1f} m, "
-        f"{path.duration_s:.1f} s, at most {path.limits.cruise_speed_mps:g} m/s",
+        f"{path.duration_s + sum(holds):.1f} s, at most {max_speed:g} m/s",
         f"  {'item':>4}  {'x [m]':>8}  {'y [m]':>8}  {'s [m]':>7}  {'speed [m/s]':>11}  "
-        f"{'time [s]':>8}",
+        f"{'time [s]':>8}  {'hold [s]':>8}",
     ]
-    passes = path.waypoint_s[1:]  # [0] is the rover's start
-    for seq, (x, y), s in zip(preview.seqs, preview.waypoints_enu, passes, strict=True):
+    passes = path.waypoint_s[1:]
+    held = 0.0
+    for seq, (x, y), s, hold in zip(preview.seqs, preview.waypoints_enu, passes, holds,
+                                    strict=True):
         lines.append(f"  {seq:>4}  {x:>8.2f}  {y:>8.2f}  {s:>7.2f}  {path.speed_at_s(s):>11.2f}  "
-                     f"{path.time_at_s(s):>8.1f}")
+                     f"{path.time_at_s(s) + held:>8.1f}  {hold:>8.1f}")
+        held += hold
     return "\n".join(lines)
 
 
@@ -175,17 +191,19 @@ def figure(preview: Preview) -> Any:
     top.autoscale_view()
     top.set(xlabel="x east [m]", ylabel="y north [m]",
             title=f"A  path the daemon will drive: {preview.path.length_m:.1f} m, "
-                  f"{preview.path.duration_s:.1f} s")
+                  f"{preview.path.duration_s + sum(preview.path.waypoint_hold_s):.1f} s")
     top.legend(loc="best")
     top.grid(True, alpha=0.3)
     bottom.plot(s, v, color="tab:blue")
-    for seq, ws in zip(preview.seqs, preview.path.waypoint_s[1:], strict=True):
+    for seq, ws, hold in zip(preview.seqs, preview.path.waypoint_s[1:],
+                             preview.path.waypoint_hold_s[1:], strict=True):
         bottom.axvline(ws, color="tab:red", lw=0.8, ls=":")
-        bottom.annotate(str(seq), (ws, 0.0), textcoords="offset points", xytext=(3, 3))
+        label = f"{seq}, hold {hold:g} s" if hold > 0.0 else str(seq)
+        bottom.annotate(label, (ws, 0.0), textcoords="offset points", xytext=(3, 3))
     bottom.axhline(preview.path.limits.cruise_speed_mps, color="0.6", ls="--", lw=1,
                    label="path.cruise_speed_mps")
     bottom.set(xlabel="distance along the path s [m]", ylabel="speed [m/s]",
-               title="B  speed profile (corners slowed, stop at the end)")
+               title="B  speed profile (corners slowed, stops at holds and at the end)")
     bottom.legend(loc="center")
     bottom.grid(True, alpha=0.3)
     return fig
@@ -225,6 +243,10 @@ def _parser(command: str) -> argparse.ArgumentParser:
 def main(command: str, argv: list[str]) -> int:
     """Entry point of ``neurotrack plot MISSION_FILE``; returns the exit status."""
     args = _parser(command).parse_args(argv)
+    # A path the reference step refuses is reported below, as this command's error; its
+    # warning for the daemon's journal would only repeat it.
+    logging.getLogger(MissionReference.__module__).addHandler(logging.NullHandler())
+    logging.getLogger(MissionReference.__module__).propagate = False
     if args.output is not None and (len(args.missions) > 1 or args.output.suffix != ".png"):
         print(f"neurotrack {command}: -o takes one MISSION_FILE and a .png name", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import re
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -40,7 +39,6 @@ from ..mission.client import (
 from ..mission.files import (
     FORMATS,
     READ_FORMATS,
-    WaypointFile,
     WaypointFileError,
     read_mission_file,
     write_waypoint_file,
@@ -126,7 +124,7 @@ def _upload(args: argparse.Namespace) -> int:
         upload = UploadTransfer(items, **conn.transfer_args())
         outcome = conn.run(upload)
         if not outcome.ok:
-            print(f"upload failed: {_in_file_terms(outcome.reason, mission)}", file=sys.stderr)
+            print(f"upload failed: {mission.in_file_terms(outcome.reason)}", file=sys.stderr)
             return EXIT_PROTOCOL
         back = conn.run(DownloadTransfer(**conn.transfer_args()))
         elapsed = time.monotonic() - start
@@ -143,11 +141,6 @@ def _upload(args: argparse.Namespace) -> int:
           f"({_count(len(items), 'item')}) to {args.to} in {elapsed:.2f} s, verified by "
           f"download ({_count(outcome.resends + back.resends, 'resend')})")
     return EXIT_OK
-
-
-def _in_file_terms(reason: str, mission: WaypointFile) -> str:
-    """The daemon's "item 3 ..." with where the file has item 3: "item 3 (line 5) ..."."""
-    return re.sub(r"\bitem (\d+)\b", lambda m: mission.describe(int(m[1])), reason)
 
 
 def _count(n: int, noun: str) -> str:

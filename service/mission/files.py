@@ -35,6 +35,7 @@ import csv
 import dataclasses
 import io
 import math
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -128,6 +129,10 @@ class WaypointFile:
         if isinstance(place, str):
             return f"item {seq} ({place})"
         return f"item {seq}"
+
+    def in_file_terms(self, text: str) -> str:
+        """``text`` with each "item 3" placed in this file: "item 3 (line 5)"."""
+        return re.sub(r"\bitem (\d+)\b", lambda m: self.describe(int(m[1])), text)
 
 
 def detect_format(path: Path, text: str | None = None) -> str:

@@ -359,11 +359,10 @@ def test_a_signing_key_that_is_not_a_key_exits_2_naming_the_file(
 
 
 def test_a_daemon_refusal_names_the_item_where_the_file_has_it() -> None:
-    from neurotrack.service.cli.upload import _in_file_terms
     from neurotrack.service.mission.files import parse_file
 
     text = "frame: global\nwaypoints:\n  - [-35.36, 149.16]\n  - [-35.3601, 149.16]\n"
     mission = parse_file(text, "yaml", "m.yaml")  # item 0 is the home the reader adds
     reason = "MAV_MISSION_DENIED: item 2 is global but the origin is not known yet"
-    assert _in_file_terms(reason, mission) == (
+    assert mission.in_file_terms(reason) == (
         "MAV_MISSION_DENIED: item 2 (line 4) is global but the origin is not known yet")

@@ -10,7 +10,7 @@ from neurotrack.service.cli.preview import PreviewError, build_preview, table
 from neurotrack.service.config import load_config
 from neurotrack.service.control.scheduler import TickTiming
 from neurotrack.service.daemon import build_control
-from neurotrack.service.mission.files import parse_file, read_mission_file
+from neurotrack.service.mission.files import WaypointFile, parse_file, read_mission_file
 from neurotrack.service.mission.model import build_mission
 from neurotrack.service.transports.base import PoseSample, VehicleStatus
 
@@ -22,11 +22,15 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "docs" / "examples"
 CONFIG = load_config(None)
 
 
-def _daemon_path(file_name: str, start: Pose) -> WaypointPath:
-    """The path the daemon's control loop builds for a mission, engaged at ``start``."""
+def _daemon_path(file: WaypointFile, start: Pose) -> WaypointPath:
+    """The path the daemon's control loop builds for a mission, engaged at ``start``.
+
+    The mission is loaded as ``Daemon._load`` loads one: with its waypoints' options
+    (holds, radii, leg speeds) and seqs."""
     loop = build_control(CONFIG)  # paths built inside the tick, as a test can wait for
-    mission = build_mission(read_mission_file(EXAMPLES / file_name).items, None, 1e4)
-    loop.set_mission(mission.waypoints_enu, mission.start_index)
+    mission = build_mission(file.items, None, 1e4)
+    loop.set_mission(mission.waypoints_enu, mission.start_index, mission.waypoint_options,
+                     mission.waypoint_seqs)
     # The operator selects GUIDED after the daemon is up (the engage rules).
     loop.on_vehicle(VehicleStatus(guided=False, armed=True, mode_name="MANUAL", stamp_s=0.0))
     loop.on_vehicle(VehicleStatus(guided=True, armed=True, mode_name="GUIDED", stamp_s=0.0))
@@ -37,11 +41,33 @@ def _daemon_path(file_name: str, start: Pose) -> WaypointPath:
     return governor.path
 
 
+# A local mission with every option the daemon honours: an acceptance radius, a speed
+# change (item 2: 0.4 m/s from the leg to item 3 on) and a hold.
+#
+#    item 4 (0,10)  <------  item 3 (10,10), hold 3 s
+#                               ^
+#    item 0 (0,0)  ------>  item 1 (10,0), radius 0.5 m
+OPTIONS_WPL = """QGC WPL 110
+0\t1\t1\t16\t0\t0\t0\t0\t0\t0\t0\t1
+1\t0\t1\t16\t0\t0.5\t0\t0\t0\t10\t0\t1
+2\t0\t1\t178\t1\t0.4\t-1\t0\t0\t0\t0\t1
+3\t0\t1\t16\t3\t0\t0\t0\t10\t10\t0\t1
+4\t0\t1\t16\t0\t0\t0\t0\t10\t0\t0\t1
+"""
+
+
+def _options_file() -> WaypointFile:
+    return parse_file(OPTIONS_WPL, "wpl", "options.waypoints")
+
+
 @pytest.mark.parametrize("start", [Pose(0.0, 0.0, 0.0), Pose(3.0, -4.0, 2.0)],
                          ids=["at the origin", "off the path"])
-def test_the_preview_is_the_path_the_daemon_builds(start: Pose) -> None:
-    preview = build_preview(read_mission_file(EXAMPLES / "square_local.yaml"), CONFIG, start)
-    daemon = _daemon_path("square_local.yaml", start)
+@pytest.mark.parametrize("name", ["square_local.yaml", "options.waypoints"])
+def test_the_preview_is_the_path_the_daemon_builds(start: Pose, name: str) -> None:
+    file = (_options_file() if name == "options.waypoints"
+            else read_mission_file(EXAMPLES / name))
+    preview = build_preview(file, CONFIG, start)
+    daemon = _daemon_path(file, start)
     assert preview.path.length_m == daemon.length_m
     assert preview.path.duration_s == daemon.duration_s
     assert preview.path.waypoint_s == daemon.waypoint_s
@@ -49,6 +75,41 @@ def test_the_preview_is_the_path_the_daemon_builds(start: Pose) -> None:
         s = daemon.length_m * k / 49
         assert preview.path.geometry_at_s(s) == daemon.geometry_at_s(s)
         assert preview.path.speed_at_s(s) == daemon.speed_at_s(s)
+    assert preview.path.waypoint_hold_s == daemon.waypoint_hold_s
+    assert preview.path.waypoint_accept_m == daemon.waypoint_accept_m
+
+
+def test_the_preview_stops_for_a_hold_and_drives_a_changed_speed() -> None:
+    preview = build_preview(_options_file(), CONFIG, Pose(0.0, 0.0, 0.0))
+    path = preview.path
+    assert preview.seqs == (0, 1, 3, 4)  # item 2 is the speed change, not a place
+    at_hold = path.waypoint_s[3]  # [0] is the rover, then items 0, 1, 3, 4
+    assert path.speed_at_s(at_hold) == 0.0
+    assert path.waypoint_hold_s[3] == 3.0
+    assert path.waypoint_accept_m[2] == 0.5
+    first_leg_mid = (path.waypoint_s[1] + path.waypoint_s[2]) / 2
+    assert path.speed_at_s(first_leg_mid) == pytest.approx(0.8)  # path.cruise_speed_mps
+    for leg in (2, 3):  # to item 3, to item 4
+        assert path.speed_at_s((path.waypoint_s[leg] + path.waypoint_s[leg + 1]) / 2) == (
+            pytest.approx(0.4))
+    rows = table(preview).splitlines()
+    assert rows[1].split()[-2:] == ["hold", "[s]"]
+    item3 = rows[4].split()
+    assert (item3[0], item3[4], item3[6]) == ("3", "0.00", "3.0")
+    item4_time, item3_time = float(rows[5].split()[5]), float(item3[5])
+    # The time at item 4 counts the 3 s wait at item 3 and the 10 m leg at 0.4 m/s.
+    assert item4_time - item3_time > 3.0 + 10.0 / 0.4
+    assert "at most 0.8 m/s" in rows[0]
+
+
+def test_a_path_error_names_the_item_by_its_seq_and_line() -> None:
+    back = parse_file("QGC WPL 110\n"
+                      "0\t1\t1\t16\t0\t0\t0\t0\t0\t0\t0\t1\n"
+                      "1\t0\t1\t16\t0\t0\t0\t0\t0\t0\t0\t1\n"
+                      "2\t0\t1\t16\t0\t0\t0\t0\t0\t10\t0\t1\n"
+                      "3\t0\t1\t16\t0\t0\t0\t0\t0.5\t0\t0\t1\n", "wpl", "back.waypoints")
+    with pytest.raises(PreviewError, match=r"turns by 177\.1 deg at item 2 \(line 4\)"):
+        build_preview(back, CONFIG, Pose(0.0, 0.0, 0.0))
 
 
 def test_the_table_counts_items_as_ground_stations_do() -> None:
