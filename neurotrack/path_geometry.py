@@ -141,11 +141,12 @@ def start_vertices(
 
 
 def fit_corners(
-    vertices: FloatArray, radius_m: float, name_of: list[str]
+    vertices: FloatArray, radius_m: float | FloatArray, name_of: list[str]
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Deflection [rad], fillet radius [m] and tangent length [m] at every vertex.
 
-    The first and last vertex get zeros. ``name_of[i]`` names vertex i in errors.
+    ``radius_m``: one radius for every corner, or one per vertex. The first and last
+    vertex get zeros. ``name_of[i]`` names vertex i in errors.
     """
     legs = np.diff(vertices, axis=0)
     lengths = np.hypot(legs[:, 0], legs[:, 1])

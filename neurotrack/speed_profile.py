@@ -47,6 +47,10 @@ class PathLimits:
         turn_radius_m: corner fillet radius [m]; None = ``min_turn_radius_m``.
         start_tau_s: time constant of the paper's start-up ramp [s]; 0 = none.
         arrival_tolerance_m: distance to the last point counted as arrived [m].
+        swerve_yaw_rate_rad_s: > 0: corners pass through their waypoints, by a swerve
+            out before and after the turn driven at this yaw rate at the top leg
+            speed (``neurotrack.path_corners``); 0 = corners round the waypoint
+            inside, at ~0.44 x the radius for 90 deg [rad/s].
     """
 
     cruise_speed_mps: float = 1.0
@@ -56,6 +60,7 @@ class PathLimits:
     turn_radius_m: float | None = None
     start_tau_s: float = 0.5
     arrival_tolerance_m: float = 0.3
+    swerve_yaw_rate_rad_s: float = 0.0
 
     def __post_init__(self) -> None:
         _positive("cruise_speed_mps", self.cruise_speed_mps)
@@ -66,6 +71,7 @@ class PathLimits:
             _positive("turn_radius_m", self.turn_radius_m)
         _positive("start_tau_s", self.start_tau_s, allow_zero=True)
         _positive("arrival_tolerance_m", self.arrival_tolerance_m)
+        _positive("swerve_yaw_rate_rad_s", self.swerve_yaw_rate_rad_s, allow_zero=True)
 
     @property
     def min_turn_radius_m(self) -> float:

@@ -68,6 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from neurotrack.geometry import DesiredState, Pose, wrap_angle
+from neurotrack.path_corners import pass_through_corners
 from neurotrack.path_geometry import (
     MAX_DEFLECTION_RAD,
     MERGE_DISTANCE_M,
@@ -191,6 +192,22 @@ def _shape(vertices: FloatArray, index_map: list[int], options: tuple[WaypointOp
     return _Shape(np.array(rows), position, names, stops)
 
 
+def _pass_through(shape: _Shape, limits: PathLimits, top_speed_mps: float
+                  ) -> tuple[_Shape, float | FloatArray]:
+    """Pass-through corners (``neurotrack.path_corners``) at the waypoints, if the limits
+    ask for them; returns the shape and the fillet radius (one, or one per vertex)."""
+    radius = limits.corner_radius_m
+    rate = limits.swerve_yaw_rate_rad_s
+    if rate == 0.0:
+        return shape, radius
+    stops = set(shape.stops)
+    candidates = [p for p in shape.position if p not in stops]
+    vertices, names, index, radii = pass_through_corners(
+        shape.vertices, shape.names, candidates, radius, top_speed_mps / rate)
+    return _Shape(vertices, [index[p] for p in shape.position], names,
+                  [index[p] for p in shape.stops]), radii
+
+
 def _leg_speeds(options: tuple[WaypointOptions, ...], limits: PathLimits) -> tuple[float, ...]:
     """Cruise speed of the leg to each point [m/s] (the first entry is unused)."""
     cruise = limits.cruise_speed_mps
@@ -211,10 +228,10 @@ def path_nodes(points_xy: Points, limits: PathLimits,
     vertices, index_map = clean_points(points_xy)
     opts = _options_for(len(index_map), options)
     shape = _shape(vertices, index_map, opts, limits.corner_radius_m, None, labels)
-    deflection, fillet, tangent = fit_corners(shape.vertices, limits.corner_radius_m,
-                                              shape.names)
-    pieces, _ = lay_pieces(shape.vertices, deflection, fillet, tangent)
     speeds = _leg_speeds(opts, limits)
+    shape, radii = _pass_through(shape, limits, max(speeds[1:]))
+    deflection, fillet, tangent = fit_corners(shape.vertices, radii, shape.names)
+    pieces, _ = lay_pieces(shape.vertices, deflection, fillet, tangent)
     ramp = limits if speeds[1] == limits.cruise_speed_mps else dataclasses.replace(
         limits, cruise_speed_mps=speeds[1])
     return count_nodes(pieces, ramp, 0.0, max(speeds[1:]))
@@ -316,9 +333,10 @@ class WaypointPath:
             )
             start = (start_heading_rad, start_radius)
         shape = _shape(vertices, index_map, opts, radius, start, labels)
-        deflection, fillet, tangent = fit_corners(shape.vertices, radius, shape.names)
-        pieces, vertex_s = lay_pieces(shape.vertices, deflection, fillet, tangent)
         speeds = _leg_speeds(opts, limits)
+        shape, radii = _pass_through(shape, limits, max(speeds[1:]))
+        deflection, fillet, tangent = fit_corners(shape.vertices, radii, shape.names)
+        pieces, vertex_s = lay_pieces(shape.vertices, deflection, fillet, tangent)
         # The start-up ramp rises to the first leg's speed.
         ramp = limits if speeds[1] == limits.cruise_speed_mps else dataclasses.replace(
             limits, cruise_speed_mps=speeds[1])

@@ -93,6 +93,8 @@ _PATH = (
     ("PATH_LAT_ACC", "path.max_lateral_accel_mps2", "m/s^2", "lateral acceleration in turns"),
     ("PATH_YAW_RATE", "path.max_yaw_rate_rad_s", "rad/s", "turn rate along the path"),
     ("PATH_TURN_R", "path.turn_radius_m", "m", "corner radius; 0: the tightest the limits allow"),
+    ("PATH_SWERVE", "path.swerve_yaw_rate_rad_s", "rad/s",
+     "yaw rate of the swerve that puts a corner through its waypoint; 0: round it"),
     ("PATH_TAU", "path.start_tau_s", "s", "time constant of the start-up ramp; 0: none"),
     ("PATH_ARRIVE", "path.arrival_tolerance_m", "m", "a waypoint is reached within this"),
     ("PATH_LEAD", "path.max_lead_m", "m", "how far the reference may run ahead"),

@@ -25,7 +25,8 @@ def path_limits_of(config: Config) -> PathLimits:
         cruise_speed_mps=path.cruise_speed_mps, max_accel_mps2=path.max_accel_mps2,
         max_lateral_accel_mps2=path.max_lateral_accel_mps2,
         max_yaw_rate_rad_s=path.max_yaw_rate_rad_s, turn_radius_m=path.turn_radius_m,
-        start_tau_s=path.start_tau_s, arrival_tolerance_m=path.arrival_tolerance_m)
+        start_tau_s=path.start_tau_s, arrival_tolerance_m=path.arrival_tolerance_m,
+        swerve_yaw_rate_rad_s=path.swerve_yaw_rate_rad_s)
 
 
 def rover_limits_of(config: Config) -> RoverLimits:

@@ -99,8 +99,13 @@ path:
   max_accel_mps2: 0.5
   max_lateral_accel_mps2: 0.5
   max_yaw_rate_rad_s: 0.8        # <= limits.max_yaw_rate_rad_s
-  turn_radius_m: 0.7             # corner radius [m] (a 90° corner passes its waypoint
-                                 # at ~0.44 x this); null: the tightest at cruise speed
+  turn_radius_m: 1.0             # corner radius [m]; null: the tightest at cruise speed.
+                                 # At least the vehicle's turning radius (ArduPilot's
+                                 # SITL car: ~0.9 m; docs/ARDUPILOT.md, "Corners")
+  swerve_yaw_rate_rad_s: 0.05    # > 0: a corner passes through its waypoint: the path
+                                 # swerves out a little before and after the turn, at
+                                 # this yaw rate at most. 0: the corner is rounded inside
+                                 # the waypoint (a 90° corner misses it by ~0.44 x radius)
   start_tau_s: 0.5               # start-up ramp time constant [s]; 0 = none
   arrival_tolerance_m: 0.3       # distance to the last waypoint that counts as arrived
   max_lead_m: 1.0                # the reference waits when it leads the rover by this

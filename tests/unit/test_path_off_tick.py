@@ -160,8 +160,10 @@ def test_a_takeover_keeps_driving_the_old_path_until_the_new_one_is_ready() -> N
     new = rig.control.reference.governor
     assert new is not None
     assert new is not old
-    # It leaves at the speed commanded when the takeover was requested.
-    assert new.path.sample(0.0).v == pytest.approx(record.command.v, abs=1e-9)
+    # It leaves at the speed commanded when the takeover was requested (at most the
+    # cruise speed: a tracker catching up may command more).
+    cruise = rig.control.reference.path_limits.cruise_speed_mps
+    assert new.path.sample(0.0).v == pytest.approx(min(record.command.v, cruise), abs=1e-9)
 
 
 def test_an_undrivable_mission_built_off_the_tick_stops_and_says_why() -> None:
