@@ -54,6 +54,16 @@ def test_the_wheel_carries_the_config_template_the_unit_the_dbc_and_the_license(
     assert any(n.endswith("LICENSE") and ".dist-info/" in n for n in names)
 
 
+def test_the_units_documentation_is_installed_where_the_unit_points(installed: Path) -> None:
+    """Documentation=file:/opt/neurotrack/venv/share/doc/... is, in this venv, its share/doc."""
+    unit = (ROOT / "deploy" / "neurotrack.service").read_text()
+    uri = next(line.split("=", 1)[1] for line in unit.splitlines()
+               if line.startswith("Documentation="))
+    inside_venv = Path(uri.removeprefix("file:")).relative_to("/opt/neurotrack/venv")
+    doc = installed.parent / inside_venv
+    assert doc.read_text() == (ROOT / "deploy" / "INSTALL.md").read_text()
+
+
 def test_from_the_wheel_the_config_commands_work_without_a_checkout(
         installed: Path, tmp_path: Path) -> None:
     nt = installed / "neurotrack"

@@ -7,6 +7,7 @@ tests/sitl/test_systemd_analyze.py.
 from __future__ import annotations
 
 import re
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -77,3 +78,23 @@ def test_unit_uses_the_state_and_config_paths_the_install_guide_sets_up() -> Non
     assert _exec_path() in guide, "INSTALL.md must install the console script ExecStart runs"
     assert "/etc/neurotrack/neurotrack.yaml" in guide
     assert "/var/lib/neurotrack" in guide
+
+
+def test_unit_documentation_is_a_file_the_package_installs_under_the_venv_it_runs() -> None:
+    """Documentation= names a doc that a wheel install puts there (pyproject data-files).
+
+    A wheel installs its data files under the environment's prefix: the venv whose
+    console script ExecStart runs (/opt/neurotrack/src exists only for a checkout)."""
+    setuptools = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    data_files: dict[str, list[str]] = setuptools["data-files"]
+    prefix = Path(_exec_path()).parents[1]  # /opt/neurotrack/venv/bin/neurotrack -> venv
+    docs = _one("Documentation").split()
+    assert docs
+    for uri in docs:
+        assert uri.startswith("file:/"), uri
+        installed = Path(uri.removeprefix("file:"))
+        relative = installed.relative_to(prefix)  # raises if outside the venv
+        sources = [ROOT / p for p in data_files.get(str(relative.parent), [])
+                   if Path(p).name == relative.name]
+        assert sources, f"{uri}: no data-files entry installs {relative}"
+        assert all(src.is_file() for src in sources), sources
