@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -42,14 +43,14 @@ def _reversals(w: np.ndarray, threshold: float) -> int:
         if abs(value) <= threshold:
             continue
         sign = 1 if value > 0 else -1
-        changes += int(last != 0 and sign != last)
+        changes += int(last not in (0, sign))
         last = sign
     return changes
 
 
 def _polyline_distance(x: float, y: float, points: list[tuple[float, float]]) -> float:
     best = math.inf
-    for (ax, ay), (bx, by) in zip(points, points[1:], strict=False):
+    for (ax, ay), (bx, by) in itertools.pairwise(points):
         dx, dy = bx - ax, by - ay
         u = min(1.0, max(0.0, ((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy)))
         best = min(best, math.hypot(x - ax - u * dx, y - ay - u * dy))
