@@ -89,6 +89,9 @@ class LoopConfig:
     speedup: float = _opt(1.0, ge=1.0, le=1000.0)  # accelerated SITL only (loopback links)
 
 
+DAEMON_TRACKER_TAU_S = 0.0  # the tracker's start-up ramp in the daemon: none (path.start_tau_s)
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """Which tracker, and its gains (every other key of the section is a gain)."""
@@ -97,8 +100,14 @@ class ControllerConfig:
     gains: tuple[tuple[str, float], ...] = ()
 
     def gains_dict(self) -> dict[str, float]:
-        """The gains as keyword arguments for make_tracker."""
-        return dict(self.gains)
+        """The gains as keyword arguments for make_tracker.
+
+        ``tau_s`` defaults to 0 here, not to the tracker's own 0.5 s: the daemon's
+        reference is a path from rest whose ``path.start_tau_s`` ramp already starts it
+        smoothly, and a second ramp on top (the tracker's, on vd and wd) only delays the
+        first motion (issue 13 item 2: one start-up ramp, not two stacked).
+        """
+        return {"tau_s": DAEMON_TRACKER_TAU_S, **dict(self.gains)}
 
 
 @dataclass(frozen=True)

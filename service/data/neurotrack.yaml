@@ -83,7 +83,10 @@ controller:
   d: 3.0
   k2: 5.0
   k3: 2.0
-  tau_s: 0.5
+  # The tracker's own start-up ramp [s] (on vd and wd, from each engagement). 0: the
+  # path's start_tau_s below is the one start-up ramp; a value here stacks a second
+  # one and delays the first motion (docs/ARDUPILOT.md, "The start").
+  tau_s: 0.0
 
 limits:
   # The rover's limits. Every command leaving the daemon is clamped to them, and

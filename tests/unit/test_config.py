@@ -99,12 +99,23 @@ def test_built_in_defaults_match_the_simulator_topology() -> None:
     assert config.controller.type == "neural"
 
 
+def test_the_daemon_s_one_start_ramp_is_the_path_s_the_tracker_adds_none_unless_asked(
+        tmp_path: Path) -> None:
+    from neurotrack.service.control.compose import tracker_of
+
+    for config in (load_config(None), load_config(ROOT / "deploy" / "neurotrack.yaml")):
+        assert getattr(tracker_of(config), "params").tau_s == 0.0
+        assert config.path.start_tau_s > 0.0
+    asked = load_config(_write(tmp_path, "controller:\n  tau_s: 0.3\n"))
+    assert getattr(tracker_of(asked), "params").tau_s == 0.3
+
+
 def test_the_bounded_turn_tracker_and_its_turn_gains_load(tmp_path: Path) -> None:
     path = _write(tmp_path, "controller:\n  type: neural_bounded\n  k2: 3\n  a_w: 8\n"
                             "  b_w: 1.2\n")
     config = load_config(path)
     assert config.controller.type == "neural_bounded"
-    assert config.controller.gains_dict() == {"k2": 3.0, "a_w": 8.0, "b_w": 1.2}
+    assert config.controller.gains_dict() == {"tau_s": 0.0, "k2": 3.0, "a_w": 8.0, "b_w": 1.2}
     with pytest.raises(ConfigError, match=r"controller\.b_w: must be > 0, got 0"):
         load_config(_write(tmp_path, "controller:\n  type: neural_bounded\n  b_w: 0\n"))
 
