@@ -20,10 +20,19 @@ achieved speed-up, and the daemon's pose ages and missed ticks while tracking.
     python benchmarks/bench_ardupilot.py [--models rover,rover-skid] [--cruise 0.8,2.0]
         [--mission square|octagon] [--speedup 5] [--engage operator|auto]
         [--set KEY=VALUE ...] [--only neurotrack|auto] [--markdown]
+        [--kinds neural,neural_bounded,backstepping]
+
+``--kinds``: the scoreboard (issue 13 item 6). Each tracker kind is flown with its
+default gains (``controller.type`` = the kind) beside one AUTO run, for every
+model and cruise speed; one table per model and speed, each neurotrack cell with its
+ratio to AUTO in brackets. Any subset of kinds, models and speeds runs alone, so
+iterating on one cell is one flight (``--only neurotrack`` leaves AUTO out).
 
 A cruise speed other than the stock 0.8 m/s sets ``path.cruise_speed_mps`` and, if
 needed, ``limits.max_speed_mps`` to it (the config refuses a cruise above the
-speed limit). ``--set link.stream_rate_hz=50`` flies the stock config (the daemon
+speed limit), and ``path.max_lead_m`` to the least that lets the governor reach it
+(``neurotrack.governor.lead_needed_m``; the config refuses a cruise the governor's
+braking curve would cap). ``--set link.stream_rate_hz=50`` flies the stock config (the daemon
 negotiates 40 Hz itself since issue 8 item 2). Needs ArduPilot's SITL
 (``$ARDUPILOT_SITL`` or ``../shared/ardupilot``); without it, it says so and exits 0.
 """
@@ -44,6 +53,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from neurotrack.governor import lead_needed_m, reachable_speed_mps  # noqa: E402
 from tests.ardupilot.flights import (  # noqa: E402 - after the path set-up
     Flight,
     achieved_speedup,
@@ -57,6 +67,18 @@ from tests.ardupilot.procs import ArduPilotDist, find_ardupilot  # noqa: E402
 
 STOCK_CRUISE_MPS = 0.8
 STOCK_MAX_SPEED_MPS = 1.0
+STOCK_MAX_LEAD_M = 1.0
+STOCK_PATH_ACCEL_MPS2 = 0.5
+# The scoreboard's rows (issue 13 item 6): (label, RunMetrics attribute, format).
+SCORE_ROWS: tuple[tuple[str, str, str], ...] = (
+    ("cross-track RMS [m]", "cross_track_rms_m", ".3f"),
+    ("worst waypoint miss [m]", "worst_waypoint_miss_m", ".2f"),
+    ("stop error [m]", "stop_distance_m", ".2f"),
+    ("mission time [s]", "mission_time_s", ".1f"),
+    ("arming to motion [s]", "engage_to_motion_s", ".1f"),
+    ("yaw-rate sign changes", "yaw_rate_sign_changes", "d"),
+    ("max \\|dv/dt\\| [m/s^2]", "max_abs_dv_dt_mps2", ".2f"),
+)
 ROWS: tuple[tuple[str, str, str], ...] = (
     ("cross-track RMS, whole run [m]", "cross_track_rms_m", ".3f"),
     ("cross-track RMS, 4 m or more from waypoints [m]", "cross_track_rms_away_m", ".3f"),
@@ -76,6 +98,9 @@ def _edits(cruise_mps: float, sets: dict[str, object]) -> dict[str, object]:
         edits["path.cruise_speed_mps"] = cruise_mps
         if cruise_mps > STOCK_MAX_SPEED_MPS:
             edits["limits.max_speed_mps"] = cruise_mps
+        if cruise_mps > reachable_speed_mps(STOCK_PATH_ACCEL_MPS2, STOCK_MAX_LEAD_M):
+            needed = lead_needed_m(cruise_mps, STOCK_PATH_ACCEL_MPS2)
+            edits["path.max_lead_m"] = math.ceil(needed * 10.0) / 10.0
     edits.update(sets)
     return edits
 
@@ -121,6 +146,67 @@ def table(columns: Sequence[tuple[str, Flight | None, Flight | None]], markdown:
     fmt_row = "  ".join(f"{{:<{widths[0]}}}" if i == 0 else f"{{:>{w}}}"
                         for i, w in enumerate(widths))
     return "\n".join(fmt_row.format(*r) for r in [header, *body])
+
+
+def scoreboard(model: str, cruise_mps: float, kinds: Sequence[tuple[str, Flight | None]],
+               auto: Flight | None, markdown: bool) -> str:
+    """One model and speed: a column per tracker kind, then AUTO; ratios in brackets."""
+    header = [f"{model}, {cruise_mps:g} m/s", *(k for k, _ in kinds), "AUTO"]
+    theirs = auto.metrics() if auto else None
+    body = []
+    for label, attr, fmt in SCORE_ROWS:
+        b = _value(theirs, attr)
+        row = [label if markdown else label.replace("\\", "")]
+        for _, flight in kinds:
+            a = _value(flight.metrics() if flight else None, attr)
+            ratio = _ratio(a, b)
+            cell = _cell(a, fmt)
+            if flight is not None and not flight.finished:
+                cell += " (did not finish)"
+            row.append(cell if ratio == "-" else f"{cell} ({ratio})")
+        row.append(_cell(b, fmt))
+        body.append(row)
+    if markdown:
+        lines = ["| " + " | ".join(header) + " |", "|---|" + "---:|" * (len(header) - 1)]
+        lines += ["| " + " | ".join(r) + " |" for r in body]
+        return "\n".join(lines)
+    widths = [max(len(r[i]) for r in [header, *body]) for i in range(len(header))]
+    fmt_row = "  ".join(f"{{:<{widths[0]}}}" if i == 0 else f"{{:>{w}}}"
+                        for i, w in enumerate(widths))
+    return "\n".join(fmt_row.format(*r) for r in [header, *body])
+
+
+def run_scoreboard(dist: ArduPilotDist, tmp: Path, args: argparse.Namespace,
+                   mission: Mission, sets: dict[str, object]) -> None:
+    kinds = [k for k in args.kinds.split(",") if k]
+    for cruise_mps in (float(c) for c in args.cruise.split(",")):
+        for model in args.models.split(","):
+            flown: list[tuple[str, Flight | None]] = []
+            flights: list[Flight] = []
+            for kind in kinds if args.only in (None, "neurotrack") else []:
+                edits = {**_edits(cruise_mps, sets), "controller.type": kind}
+                began = time.monotonic()
+                flight = fly_daemon(dist, tmp / f"nt-{kind}-{model}-{cruise_mps:g}",
+                                    model=model, speedup=args.speedup, mission=mission,
+                                    cruise_mps=cruise_mps, edits=edits,
+                                    auto_engage=args.engage == "auto")
+                flight.wall_s = time.monotonic() - began
+                flight.label = kind
+                flown.append((kind, flight))
+                flights.append(flight)
+            auto = None
+            if args.only in (None, "auto"):
+                began = time.monotonic()
+                auto = fly_auto(dist, tmp / f"auto-{model}-{cruise_mps:g}", model=model,
+                                speedup=args.speedup, mission=mission, cruise_mps=cruise_mps)
+                auto.wall_s = time.monotonic() - began
+                flights.append(auto)
+            print(f"\n{mission.name} ({len(mission.waypoints_enu)} waypoints, "
+                  f"{mission.length_m:.0f} m), {model}, cruise {cruise_mps:g} m/s, ArduPilot "
+                  f"SITL at {args.speedup:g}x, engage: {args.engage}; daemon config edits "
+                  f"beyond the links and controller.type: {_edits(cruise_mps, sets)}")
+            print(scoreboard(model, cruise_mps, flown, auto, args.markdown))
+            print("\n".join(timing_lines(flights)), flush=True)
 
 
 def timing_lines(flights: Sequence[Flight]) -> list[str]:
@@ -179,6 +265,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--only", choices=("neurotrack", "auto"))
     parser.add_argument("--markdown", action="store_true")
     parser.add_argument("--keep", type=Path, help="keep the run folders here")
+    parser.add_argument("--kinds", help="the scoreboard: these tracker kinds (controller.type), "
+                        "comma-separated, each against AUTO")
     args = parser.parse_args(argv)
     dist = find_ardupilot()
     if isinstance(dist, str):  # `make bench` runs every script: skip, do not fail
@@ -188,6 +276,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     sets = _parse_sets(args.set)
     with tempfile.TemporaryDirectory(prefix="bench-ardupilot-") as scratch:
         tmp = args.keep if args.keep is not None else Path(scratch)
+        if args.kinds:
+            run_scoreboard(dist, tmp, args, mission, sets)
+            return 0
         for cruise_mps in (float(c) for c in args.cruise.split(",")):
             columns = []
             flights: list[Flight] = []

@@ -19,7 +19,10 @@ projection):
 The last line is a braking curve: the reference can always stop by
 ``max_lead_m`` at 80% of the acceleration limit, so with the robot stopped it
 comes to rest at ``max_lead_m`` (within a few millimetres of discretisation)
-and holds there. Each step, r is chosen so that the speed handed out, r vd,
+and holds there. It also caps the speed: a cruise above
+:func:`reachable_speed_mps` (sqrt(1.6 a max_lead), less the rover's lag) is
+never reached, so the daemon's configuration refuses one. Each step, r is
+chosen so that the speed handed out, r vd,
 differs from the previous one by at most ``max_accel_mps2 * dt``: no steps in
 the reference speed, whatever the robot does. (The path's own profile already
 keeps within that limit, so r = 1 reproduces the path's timing exactly.)
@@ -62,6 +65,27 @@ from neurotrack.geometry import DesiredState, Pose
 from neurotrack.waypoints import WaypointPath
 
 _BRAKE_SHARE = 0.8  # of max_accel used by the braking curve: headroom for the rate limit
+# The lead a tracking rover keeps at cruise (its lag behind the reference), allowed for
+# when checking that a cruise speed is reachable: seen on ArduPilot's SITL at 0.8 m/s,
+# |e_d| <= 0.1 m on the straights (docs/ARDUPILOT.md, "The cruise speed").
+TRACKING_LAG_M = 0.2
+
+
+def reachable_speed_mps(max_accel_mps2: float, max_lead_m: float,
+                        lag_m: float = TRACKING_LAG_M) -> float:
+    """The fastest reference speed the braking curve allows with the rover ``lag_m``
+    behind: sqrt(2 * 0.8 * max_accel * (max_lead - lag)) [m/s] (0 if max_lead <= lag).
+
+    A cruise above it is never reached: the governor holds the reference to what
+    can stop within ``max_lead_m`` of the rover.
+    """
+    return math.sqrt(2.0 * _BRAKE_SHARE * max_accel_mps2 * max(0.0, max_lead_m - lag_m))
+
+
+def lead_needed_m(cruise_mps: float, max_accel_mps2: float,
+                  lag_m: float = TRACKING_LAG_M) -> float:
+    """The smallest ``max_lead_m`` whose braking curve lets ``cruise_mps`` through [m]."""
+    return cruise_mps * cruise_mps / (2.0 * _BRAKE_SHARE * max_accel_mps2) + lag_m
 
 
 def _smoothstep(x: float) -> float:

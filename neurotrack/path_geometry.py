@@ -115,14 +115,25 @@ def clean_points(points_xy: Points) -> tuple[FloatArray, list[int]]:
     return np.array(kept), index_map
 
 
+_REJOIN_BACK_RAD = math.radians(60.0)  # a rejoining start's turn back onto the leg, at most
+
+
 def start_vertices(
-    vertices: FloatArray, heading_rad: float, radius_m: float
+    vertices: FloatArray, heading_rad: float, radius_m: float, rejoin: bool = False
 ) -> tuple[FloatArray, int]:
     """Prepend virtual vertices so the path leaves the first point at ``heading_rad``.
 
     Returns the vertices and how many virtual ones were inserted after the first.
     A start heading within 100 deg of the first leg gets one virtual corner
     ahead of the start; a larger one gets two (a 90 deg turn, then the rest).
+
+    ``rejoin``: a start within 100 deg of the first leg turns past it and back, so
+    the path is *on* the leg (the line from the first point to the second) from a
+    second virtual corner on it onwards, instead of cutting diagonally to the second
+    point: an S of two fillets of ``radius_m`` (for a 90 deg start, 150 deg one way
+    and 60 deg back, the excursion from the leg about ``radius_m``). The triangle
+    start - corner 1 - corner 2 is the smallest whose sides hold both fillets. If the
+    leg is too short for it, the start is the plain one.
     """
     p0, p1 = vertices[0], vertices[1]
     leg = p1 - p0
@@ -130,6 +141,20 @@ def start_vertices(
     if abs(deflection) < _COLLINEAR_RAD:
         return vertices, 0
     ahead = np.array([math.cos(heading_rad), math.sin(heading_rad)])
+    if rejoin and abs(deflection) <= math.radians(100.0):
+        off = abs(deflection)
+        back = min(off, _REJOIN_BACK_RAD)
+        out = off + back  # the first corner turns past the leg's direction by ``back``
+        t1, t2 = radius_m * corner_tangent(out), radius_m * corner_tangent(back)
+        # Sides by the law of sines: |p0 V1| = k sin(back), |V1 V2| = k sin(off),
+        # |p0 V2| = k sin(out); each must hold its fillets' tangents.
+        k = max(t1 / math.sin(back), (t1 + t2) / math.sin(off))
+        length = float(np.hypot(*leg))
+        along = k * math.sin(out)
+        if along + t2 <= 0.5 * length:
+            v1 = p0 + k * math.sin(back) * ahead
+            v2 = p0 + (along / length) * leg
+            return np.vstack([p0, v1, v2, vertices[1:]]), 2
     if abs(deflection) <= math.radians(100.0):
         reach = min(radius_m * corner_tangent(deflection), 0.5 * float(np.hypot(*leg)))
         return np.vstack([p0, p0 + reach * ahead, vertices[1:]]), 1
@@ -145,8 +170,8 @@ def fit_corners(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Deflection [rad], fillet radius [m] and tangent length [m] at every vertex.
 
-    ``radius_m``: one radius for every corner, or one per vertex. The first and last
-    vertex get zeros. ``name_of[i]`` names vertex i in errors.
+    ``radius_m``: one radius for every corner, or one per vertex (a start-up turn's
+    own). The first and last vertex get zeros. ``name_of[i]`` names vertex i in errors.
     """
     legs = np.diff(vertices, axis=0)
     lengths = np.hypot(legs[:, 0], legs[:, 1])

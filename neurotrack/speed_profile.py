@@ -51,6 +51,10 @@ class PathLimits:
             out before and after the turn driven at this yaw rate at the top leg
             speed (``neurotrack.path_corners``); 0 = corners round the waypoint
             inside, at ~0.44 x the radius for 90 deg [rad/s].
+        start_turn_radius_m: radius of the start-up turn onto the first leg when the
+            path starts from rest off the leg's direction [m]; None = ``corner_radius_m``.
+            A vehicle that turns in place (skid steering) can take a tight one; a car
+            needs at least its own turning radius.
     """
 
     cruise_speed_mps: float = 1.0
@@ -61,6 +65,7 @@ class PathLimits:
     start_tau_s: float = 0.5
     arrival_tolerance_m: float = 0.3
     swerve_yaw_rate_rad_s: float = 0.0
+    start_turn_radius_m: float | None = None
 
     def __post_init__(self) -> None:
         _positive("cruise_speed_mps", self.cruise_speed_mps)
@@ -72,6 +77,8 @@ class PathLimits:
         _positive("start_tau_s", self.start_tau_s, allow_zero=True)
         _positive("arrival_tolerance_m", self.arrival_tolerance_m)
         _positive("swerve_yaw_rate_rad_s", self.swerve_yaw_rate_rad_s, allow_zero=True)
+        if self.start_turn_radius_m is not None:
+            _positive("start_turn_radius_m", self.start_turn_radius_m)
 
     @property
     def min_turn_radius_m(self) -> float:

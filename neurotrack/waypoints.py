@@ -152,6 +152,7 @@ class _Shape:
     position: list[int]  # index in ``vertices`` of each cleaned vertex
     names: list[str]
     stops: list[int]  # indices in ``vertices`` where the path comes to rest
+    start_turn: int = 0  # virtual vertices of the start-up turn (after the first)
 
 
 def _shape(vertices: FloatArray, index_map: list[int], options: tuple[WaypointOptions, ...],
@@ -171,14 +172,16 @@ def _shape(vertices: FloatArray, index_map: list[int], options: tuple[WaypointOp
     rows: list[FloatArray] = [vertices[0]]
     position, names, stops = [0], ["the start"], []
 
-    def turn(v: int, heading_rad: float, turn_radius_m: float, label: str) -> None:
+    def turn(v: int, heading_rad: float, turn_radius_m: float, label: str,
+             rejoin: bool = False) -> None:
         pair = np.vstack([rows[-1], vertices[v + 1]])
-        extra, count = start_vertices(pair, heading_rad, turn_radius_m)
+        extra, count = start_vertices(pair, heading_rad, turn_radius_m, rejoin)
         rows.extend(extra[1 : 1 + count])
         names.extend(f"{label} {k}" for k in range(count))
 
     if start is not None:
-        turn(0, start[0], start[1], "a start-up turn")
+        turn(0, start[0], start[1], "a start-up turn", rejoin=True)
+    start_turn = len(rows) - 1
     for v in range(1, last + 1):
         before = rows[-1]
         rows.append(vertices[v])
@@ -189,7 +192,7 @@ def _shape(vertices: FloatArray, index_map: list[int], options: tuple[WaypointOp
             arrival = math.atan2(vertices[v][1] - before[1], vertices[v][0] - before[0])
             turn(v, arrival, radius_m, f"the turn after {name[v]},")
     stops.append(len(rows) - 1)
-    return _Shape(np.array(rows), position, names, stops)
+    return _Shape(np.array(rows), position, names, stops, start_turn)
 
 
 def _pass_through(shape: _Shape, limits: PathLimits, top_speed_mps: float
@@ -205,7 +208,7 @@ def _pass_through(shape: _Shape, limits: PathLimits, top_speed_mps: float
     vertices, names, index, radii = pass_through_corners(
         shape.vertices, shape.names, candidates, radius, top_speed_mps / rate)
     return _Shape(vertices, [index[p] for p in shape.position], names,
-                  [index[p] for p in shape.stops]), radii
+                  [index[p] for p in shape.stops], index[shape.start_turn]), radii
 
 
 def _leg_speeds(options: tuple[WaypointOptions, ...], limits: PathLimits) -> tuple[float, ...]:
@@ -329,12 +332,16 @@ class WaypointPath:
             # The start-up turn is sized for the start speed where the first leg allows.
             v0 = start_speed_mps
             start_radius = max(
-                radius, v0 * v0 / limits.max_lateral_accel_mps2, v0 / limits.max_yaw_rate_rad_s
+                radius if limits.start_turn_radius_m is None else limits.start_turn_radius_m,
+                v0 * v0 / limits.max_lateral_accel_mps2, v0 / limits.max_yaw_rate_rad_s
             )
             start = (start_heading_rad, start_radius)
         shape = _shape(vertices, index_map, opts, radius, start, labels)
         speeds = _leg_speeds(opts, limits)
         shape, radii = _pass_through(shape, limits, max(speeds[1:]))
+        if start is not None and shape.start_turn:  # the start-up turn has its own radius
+            radii = np.broadcast_to(radii, (len(shape.vertices),)).copy()
+            radii[1 : 1 + shape.start_turn] = start[1]
         deflection, fillet, tangent = fit_corners(shape.vertices, radii, shape.names)
         pieces, vertex_s = lay_pieces(shape.vertices, deflection, fillet, tangent)
         # The start-up ramp rises to the first leg's speed.

@@ -118,6 +118,8 @@ class LimitsConfig:
     max_accel_mps2: float = _opt(1.0, gt=0.0, le=20.0, unit="m/s^2")
     max_yaw_rate_rad_s: float = _opt(1.5, gt=0.0, le=10.0, unit="rad/s")
     max_yaw_accel_rad_s2: float = _opt(3.0, gt=0.0, le=100.0, unit="rad/s^2")
+    # auto: ask the autopilot (its servo functions); car: cannot turn in place; skid: can
+    steering: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -148,6 +150,7 @@ class SafetyConfig:
 
 
 ON_START = ("hold", "resume", "restart")
+STEERING = ("auto", "car", "skid")
 MISSION_SOURCES = ("daemon", "autopilot")
 
 
@@ -358,6 +361,25 @@ def _check_tracker(controller: ControllerConfig, problems: list[ConfigProblem]) 
             problems.append(ConfigProblem("controller", str(exc)))
 
 
+def _check_cruise_reachable(config: Config, problems: list[ConfigProblem]) -> None:
+    """A cruise the reference governor's braking curve would cap is refused, naming it."""
+    from neurotrack.governor import TRACKING_LAG_M, lead_needed_m, reachable_speed_mps
+
+    path = config.path
+    top = reachable_speed_mps(path.max_accel_mps2, path.max_lead_m)
+    if path.cruise_speed_mps <= top * (1.0 + 1e-9):
+        return
+    lead = lead_needed_m(path.cruise_speed_mps, path.max_accel_mps2)
+    accel = path.cruise_speed_mps**2 / (2.0 * 0.8 * max(path.max_lead_m - TRACKING_LAG_M, 1e-9))
+    problems.append(ConfigProblem("path.cruise_speed_mps", (
+        f"{path.cruise_speed_mps:g} m/s would never be reached: the reference waits for "
+        f"the rover by braking to stop within path.max_lead_m ({path.max_lead_m:g} m) at "
+        f"0.8 x path.max_accel_mps2 ({path.max_accel_mps2:g} m/s^2), which caps it at "
+        f"{top:.2f} m/s with the rover {TRACKING_LAG_M:g} m behind; raise path.max_lead_m "
+        f"to at least {math.ceil(lead * 10.0) / 10.0:g} m, or path.max_accel_mps2 to "
+        f"at least {math.ceil(accel * 100.0) / 100.0:g}, or lower the cruise")))
+
+
 def _only_loopback_interfaces() -> bool:
     """True inside a network namespace whose only interface is lo (udp_multicast SITL)."""
     try:
@@ -388,6 +410,7 @@ def _check_cross(config: Config, urls: list[LinkUrl], problems: list[ConfigProbl
         problems.append(ConfigProblem("path.cruise_speed_mps", (
             f"must be <= limits.max_speed_mps ({config.limits.max_speed_mps:g}), "
             f"got {config.path.cruise_speed_mps:g}")))
+    _check_cruise_reachable(config, problems)
     if config.path.max_yaw_rate_rad_s > config.limits.max_yaw_rate_rad_s:
         problems.append(ConfigProblem("path.max_yaw_rate_rad_s", (
             f"must be <= limits.max_yaw_rate_rad_s ({config.limits.max_yaw_rate_rad_s:g}), "
@@ -401,6 +424,9 @@ def _check_cross(config: Config, urls: list[LinkUrl], problems: list[ConfigProbl
             f"must be at least twice storage.run_log_max_mb "
             f"({2 * config.storage.run_log_max_mb:g} MB), got "
             f"{config.storage.run_logs_keep_mb:g}")))
+    if config.limits.steering not in STEERING:
+        problems.append(ConfigProblem("limits.steering", (
+            f"must be one of {', '.join(STEERING)}, got {config.limits.steering!r}")))
     if config.mission.on_start not in ON_START:
         problems.append(ConfigProblem("mission.on_start", (
             f"must be one of {', '.join(ON_START)}, got {config.mission.on_start!r}")))

@@ -74,6 +74,7 @@ from .transports.base import (
     Transport,
     TransportError,
     VehicleStatus,
+    VehicleSteering,
 )
 from .transports.registry import make_transport
 
@@ -129,7 +130,8 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
         reference=MissionReference(path_limits_of(config), path.max_lead_m,
                                    defer_builds=defer_builds),
         tracker=tracker_of(config), limiter=CommandLimiter(rover_limits_of(config)),
-        hold_after_s=hold.hold_after_s(1.0 / config.link.stream_rate_hz), hold_rule=hold)
+        hold_after_s=hold.hold_after_s(1.0 / config.link.stream_rate_hz), hold_rule=hold,
+        steering=None if config.limits.steering == "auto" else config.limits.steering)
 
 
 def _from_ground_station(msg: MavMessage) -> bool:
@@ -474,6 +476,11 @@ class Daemon:
             self.origin = event
         elif isinstance(event, LinkNotice):
             self._limited.log(logging.INFO, "vehicle_text", "text=%r", event.text)
+        elif isinstance(event, VehicleSteering):
+            if self.config.limits.steering == "auto":
+                self.control.set_steering(event.kind)
+            _log.info("event=steering_detected kind=%s from=%s used=%s", event.kind,
+                      event.evidence, self.config.limits.steering == "auto")
 
     def _on_vehicle(self, status: VehicleStatus) -> None:
         last = self._last_vehicle_s

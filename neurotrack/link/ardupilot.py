@@ -174,3 +174,27 @@ _pin(GUIDED_MODE, 15, "Rover GUIDED")
 _pin(VELOCITY_YAW_RATE_MASK, 1511, "the velocity + yaw-rate type_mask")
 _pin(SETPOINT_FRAME, 8, "MAV_FRAME_BODY_NED")
 _pin(COMPANION_COMPONENT, 191, "MAV_COMP_ID_ONBOARD_COMPUTER")
+
+
+# --- steering kind ----------------------------------------------------------------------
+# FRAME_CLASS does not tell a car from a skid (1 on both SITL models); the servo output
+# functions do: a car drives a steering servo (SERVOn_FUNCTION 26, GroundSteering), a
+# skid rover a left and a right throttle (73 ThrottleLeft, 74 ThrottleRight). Seen on
+# ardurover: --model rover SERVO1_FUNCTION 26, SERVO3_FUNCTION 70 (Throttle);
+# --model rover-skid 73 and 74 (docs/ARDUPILOT.md, "car or skid, in parameters").
+
+STEERING_PARAMS = ("SERVO1_FUNCTION", "SERVO3_FUNCTION")  # read with PARAM_REQUEST_READ
+GROUND_STEERING = 26
+THROTTLE_LEFT, THROTTLE_RIGHT = 73, 74
+CAR, SKID = "car", "skid"
+
+
+def steering_from_servo_functions(functions: Mapping[str, float]) -> str | None:
+    """``"skid"`` if a servo output is a left or right throttle, ``"car"`` if one is a
+    ground-steering servo, None if the functions given say neither (unknown)."""
+    values = {round(v) for v in functions.values() if math.isfinite(v)}
+    if values & {THROTTLE_LEFT, THROTTLE_RIGHT}:
+        return SKID
+    if GROUND_STEERING in values:
+        return CAR
+    return None

@@ -21,6 +21,7 @@ pose.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import logging
 import math
@@ -32,6 +33,11 @@ from neurotrack.governor import ReferenceGovernor
 from neurotrack.waypoints import PathLimits, WaypointOptions, WaypointPath
 
 _log = logging.getLogger(__name__)
+SKID_START_TURN_RADIUS_M = 0.1  # a skid rover's start-up turn: nearly a turn in place
+# A car's start-up turn: on ArduPilot's SITL car (square, first leg 90 deg right) an S of
+# 0.7 m gave 0.25 m cross-track RMS over the run, 0.85 m 0.27 m (a wider S strays
+# further than the car's steering lag costs on a tight one); docs/ARDUPILOT.md.
+CAR_START_TURN_RADIUS_M = 0.7
 START_OFFSET_M = 0.1  # a path built off the tick is used if the rover is this close to its start
 TAKEOVER_OFFSET_M = 2.0  # ... or this close for a takeover (moving on; the reference starts
 #                          at the rover's projection, not behind it)
@@ -129,6 +135,10 @@ class MissionReference:
         self._claimed = False
         self.path_builds = 0  # paths built (at once) or requested (deferred)
         self.path_errors = 0
+        # "car", "skid" or None (unknown: planned as a car). The start-up turn onto
+        # the first leg (a forward S back onto the leg) has SKID_START_TURN_RADIUS_M
+        # for a skid rover, CAR_START_TURN_RADIUS_M otherwise.
+        self.steering: str | None = None
 
     # ----------------------------------------------------------------- views
 
@@ -367,7 +377,12 @@ class MissionReference:
                           *(f"item {seq}" for seq in named))
             else:
                 labels = ("the rover's position", *(f"item {seq}" for seq in named))
-        request = PathRequest(self._generation, ((pose.x, pose.y), *points), self.path_limits,
+        limits = self.path_limits
+        if limits.start_turn_radius_m is None:
+            radius = (SKID_START_TURN_RADIUS_M if self.steering == "skid"
+                      else CAR_START_TURN_RADIUS_M)
+            limits = dataclasses.replace(limits, start_turn_radius_m=radius)
+        request = PathRequest(self._generation, ((pose.x, pose.y), *points), limits,
                               start_speed_mps, pose.theta, pose, first_wp, options, labels)
         self.path_builds += 1
         if self.defer_builds:

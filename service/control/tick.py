@@ -127,6 +127,8 @@ class ControlSurface(Protocol):
 
     def replace_tracker(self, tracker: Tracker) -> bool: ...
 
+    def set_steering(self, kind: str | None) -> None: ...
+
     def tick(self, timing: TickTiming) -> TickRecord: ...
 
     def claim_request(self) -> PathRequest | None: ...
@@ -156,11 +158,13 @@ class ControlLoop:
             this is the value until the pose rate has been measured.
         hold_rule: recompute ``hold_after_s`` from the measured pose rate
             (:mod:`.pose_rate`); None keeps it fixed.
+        steering: "car", "skid" or None (unknown, planned as a car); see
+            :meth:`set_steering`.
     """
 
     def __init__(self, *, poses: PoseGate, safety: SafetyMonitor, reference: MissionReference,
                  tracker: Tracker, limiter: CommandLimiter, hold_after_s: float = 0.06,
-                 hold_rule: HoldRule | None = None) -> None:
+                 hold_rule: HoldRule | None = None, steering: str | None = None) -> None:
         self.poses = poses
         self.safety = safety
         self.reference = reference
@@ -168,6 +172,7 @@ class ControlLoop:
         self.limiter = limiter
         self.hold_after_s = hold_after_s
         self.hold_rule = hold_rule
+        reference.steering = steering
         self.pose_rate = PoseRate()  # of the accepted poses
         self._step_faults = 0  # reference or tracker raised
 
@@ -271,6 +276,11 @@ class ControlLoop:
         reference.set_mission(reference.waypoints, index, True, reference.options,
                               reference.seqs)
         return True
+
+    def set_steering(self, kind: str | None) -> None:
+        """Whether the vehicle turns in place ("skid") or not ("car"; None: unknown, as a
+        car): it shapes the start-up turn of every path built from now on."""
+        self.reference.steering = kind
 
     def replace_tracker(self, tracker: Tracker) -> bool:
         """Use ``tracker`` from the next tick on, if the loop is not tracking (a tracker

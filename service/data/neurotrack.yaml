@@ -95,6 +95,22 @@ limits:
   max_accel_mps2: 1.0
   max_yaw_rate_rad_s: 1.5
   max_yaw_accel_rad_s2: 3.0
+  # Can the vehicle turn in place? auto: the daemon reads the autopilot's
+  # SERVO1_FUNCTION and SERVO3_FUNCTION (PARAM_REQUEST_READ) and logs
+  # event=steering_detected: left/right throttles (73/74) = skid, a steering servo
+  # (26) = car; unanswered (CAN, other autopilots): planned as a car. car: a path
+  # that starts off the rover's heading leaves it along a forward arc of
+  # path.turn_radius_m (S-shaped, back onto the first leg); skid: the same turn at
+  # 0.1 m radius, nearly in place. (docs/ARDUPILOT.md, "The start".)
+  steering: auto
+  # Can the vehicle turn in place? auto: the daemon reads the autopilot's
+  # SERVO1_FUNCTION and SERVO3_FUNCTION (PARAM_REQUEST_READ) and logs
+  # event=steering_detected: left/right throttles (73/74) = skid, a steering servo
+  # (26) = car; unanswered (CAN, other autopilots): planned as a car. car: a path
+  # that starts off the rover's heading leaves it along a forward arc of
+  # path.turn_radius_m (S-shaped, back onto the first leg); skid: the same turn at
+  # 0.1 m radius, nearly in place. (docs/ARDUPILOT.md, "The start".)
+  steering: auto
 
 path:
   # How mission waypoints become a smooth, timed reference.

@@ -58,9 +58,11 @@ from neurotrack.link.ardupilot import (
     COMPANION_COMPONENT,
     GUIDED_MODE,
     SETPOINT_FRAME,
+    STEERING_PARAMS,
     VELOCITY_YAW_RATE_MASK,
     interval_us_for,
     mode_name,
+    steering_from_servo_functions,
 )
 from neurotrack.link.urls import LinkUrl
 
@@ -72,6 +74,7 @@ from ..transports.base import (
     Transport,
     TransportError,
     VehicleStatus,
+    VehicleSteering,
 )
 from .engage import STARTUP_SETTLE_HEARTBEATS, EngagementWatch, EngageRefusedError, EngageStep
 from .link import MavlinkLink, MavMessage
@@ -197,6 +200,12 @@ class MavlinkTransport(Transport):
         self._last_pose_boot_ms: int | None = None  # the last LOCAL_POSITION_NED accepted
         self._origin: tuple[float, float, float] | None = None
         self._last_origin_request_s: float | None = None
+        # The steering kind from the autopilot's servo functions (PARAM_REQUEST_READ):
+        # the values read so far, the requests made, and whether it was reported.
+        self._servo_functions: dict[str, float] = {}
+        self._steering_requests = 0
+        self._last_steering_request_s: float | None = None
+        self._steering_done = False
         self._t0_s = self._clock()
         # SET_MESSAGE_INTERVAL requests awaiting their COMMAND_ACK: (msg_id, sent at)
         self._interval_requests: deque[tuple[int, float]] = deque()
@@ -240,7 +249,8 @@ class MavlinkTransport(Transport):
         if item is _CLOSED:
             self._put(_CLOSED)  # wake any other waiter too
             raise TransportClosedError("MAVLink transport closed")
-        assert isinstance(item, PoseSample | VehicleStatus | GlobalOrigin | LinkNotice)
+        assert isinstance(item, PoseSample | VehicleStatus | GlobalOrigin | LinkNotice
+                          | VehicleSteering)
         return item
 
     # ------------------------------------------------------------------- public
@@ -344,6 +354,7 @@ class MavlinkTransport(Transport):
             for msg_id in self._streams.poll(now):
                 self._request_interval(msg_id)
             self._maybe_request_origin(now)
+            self._maybe_request_steering(now)
             for text in self._texts.poll(now):
                 self._put(LinkNotice(text.text, text.severity, now))
             await asyncio.sleep(0.05)
@@ -394,6 +405,43 @@ class MavlinkTransport(Transport):
             self._last_origin_request_s = now
             origin_id = float(mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
             self._command(mavlink2.MAV_CMD_REQUEST_MESSAGE, origin_id)
+
+    def _maybe_request_steering(self, now: float) -> None:
+        """Ask for the servo functions that say car or skid, every 2 s until both are
+        answered, at most STEERING_REQUESTS times (then the daemon plans as for a car)."""
+        if self._steering_done or self._last_heartbeat_s is None:
+            return
+        last = self._last_steering_request_s
+        if last is not None and now - last < 2.0:
+            return
+        if self._steering_requests >= STEERING_REQUESTS:
+            self._steering_done = True
+            log.warning("event=steering_unknown asked=%s answered=%s: planning starts as "
+                        "for a car (set limits.steering to skip the question)",
+                        ",".join(STEERING_PARAMS), ",".join(self._servo_functions) or "none")
+            return
+        self._steering_requests += 1
+        self._last_steering_request_s = now
+        for name in STEERING_PARAMS:
+            if name not in self._servo_functions:
+                self.link.send(self.link.mav.param_request_read_encode(
+                    *self._autopilot, name.encode("ascii"), -1))
+
+    def _on_param_value(self, msg: MavMessage, now: float) -> None:
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
+        if self._steering_done or name not in STEERING_PARAMS:
+            return
+        self._servo_functions[name] = float(msg.param_value)
+        if len(self._servo_functions) < len(STEERING_PARAMS):
+            return
+        self._steering_done = True
+        kind = steering_from_servo_functions(self._servo_functions)
+        evidence = ",".join(f"{k}={v:g}" for k, v in sorted(self._servo_functions.items()))
+        if kind is None:
+            log.warning("event=steering_unknown %s: neither a steering servo nor left/right "
+                        "throttles; planning starts as for a car", evidence)
+            return
+        self._put(VehicleSteering(kind, evidence, now))
 
     def _on_message(self, msg: MavMessage, _link: MavlinkLink) -> None:
         handler = self._HANDLERS.get(msg.get_type())
@@ -544,9 +592,11 @@ class MavlinkTransport(Transport):
         "GPS_GLOBAL_ORIGIN": _on_origin,
         "STATUSTEXT": _on_statustext,
         "COMMAND_ACK": _on_command_ack,
+        "PARAM_VALUE": _on_param_value,
     }
 
 
+STEERING_REQUESTS = 5  # PARAM_REQUEST_READ rounds for the steering kind before giving up
 _BOOT_MS_WRAP = 1 << 32  # time_boot_ms is a uint32 of milliseconds (49.7 days)
 
 

@@ -90,7 +90,22 @@ class LinkNotice:
     stamp_s: float
 
 
-LinkEvent = PoseSample | VehicleStatus | GlobalOrigin | LinkNotice
+@dataclass(frozen=True, slots=True)
+class VehicleSteering:
+    """Whether the vehicle can turn in place, as its autopilot's parameters say.
+
+    Attributes:
+        kind: ``"car"`` (a steering servo: it cannot turn in place) or ``"skid"``.
+        evidence: the parameters it was read from (``"SERVO1_FUNCTION=73"``).
+        stamp_s: daemon clock time [s].
+    """
+
+    kind: str
+    evidence: str
+    stamp_s: float
+
+
+LinkEvent = PoseSample | VehicleStatus | GlobalOrigin | LinkNotice | VehicleSteering
 
 
 @dataclass(slots=True)

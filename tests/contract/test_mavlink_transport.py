@@ -26,6 +26,7 @@ from neurotrack.service.transports.base import (
     PoseSample,
     TransportError,
     VehicleStatus,
+    VehicleSteering,
 )
 
 from neurotrack.geometry import Command, Pose
@@ -271,6 +272,31 @@ async def test_global_origin_is_requested_and_reported(make: Make) -> None:
     assert (origin.lat_deg, origin.lon_deg, origin.alt_m) == pytest.approx(
         (-35.363261, 149.16523, 584.0)
     )
+
+
+@pytest.mark.parametrize(("servo1", "servo3", "kind"), [
+    (26.0, 70.0, "car"),  # ardurover --model rover: GroundSteering, Throttle
+    (73.0, 74.0, "skid"),  # --model rover-skid: ThrottleLeft, ThrottleRight
+])
+async def test_the_steering_kind_is_read_from_the_autopilot_s_servo_functions(
+        make: Make, servo1: float, servo3: float, kind: str) -> None:
+    transport, peer = await make(fake={"params": {"SERVO1_FUNCTION": servo1,
+                                                  "SERVO3_FUNCTION": servo3}})
+    steering = await first(transport, VehicleSteering)
+    assert steering.kind == kind
+    assert steering.evidence == f"SERVO1_FUNCTION={servo1:g},SERVO3_FUNCTION={servo3:g}"
+    asked = {m.param_id for m in peer.received if m.get_type() == "PARAM_REQUEST_READ"}
+    assert asked == {"SERVO1_FUNCTION", "SERVO3_FUNCTION"}
+
+
+async def test_servo_functions_that_say_neither_car_nor_skid_report_no_steering_kind(
+        make: Make) -> None:
+    transport, peer = await make(fake={"params": {"SERVO1_FUNCTION": 1.0,
+                                                  "SERVO3_FUNCTION": 1.0}})
+    await wait_for(lambda: sum(m.get_type() == "PARAM_REQUEST_READ"
+                               for m in peer.received) >= 2, what="the two reads")
+    events = await collect(transport, 1.0)
+    assert not [e for e in events if isinstance(e, VehicleSteering)]
 
 
 async def test_open_gives_up_with_a_clear_error_when_no_heartbeat_comes() -> None:

@@ -258,7 +258,8 @@ class FakeAutopilot(TransportPeer):
     ``arm_refusals`` arms with ACK FAILED + STATUSTEXT, ignoring the first
     ``silent_mode_ignores`` mode sets after ACKing them, as a booting vehicle
     does; DENYING intervals shorter than ``min_interval_us``, as ArduPilot's
-    scheduler does), REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN); streams LOCAL_POSITION_NED +
+    scheduler does), REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN), PARAM_REQUEST_READ by name
+    for ``params``; streams LOCAL_POSITION_NED +
     ATTITUDE of ``pose`` if ``stream`` (1 Hz until asked otherwise). Its periods and
     boot clock run on ``monotonic`` (the loop's clock under a virtual-time loop).
     """
@@ -277,6 +278,7 @@ class FakeAutopilot(TransportPeer):
         silent_mode_ignores: int = 0,
         min_interval_us: float = 0.0,
         monotonic: Callable[[], float] = time.monotonic,
+        params: dict[str, float] | None = None,
     ) -> None:
         self._port = port
         self._now = monotonic
@@ -288,6 +290,7 @@ class FakeAutopilot(TransportPeer):
         self.arm_refusals = arm_refusals
         self.silent_mode_ignores = silent_mode_ignores
         self.min_interval_us = min_interval_us
+        self.params = dict(params or {})  # answered by name to PARAM_REQUEST_READ
         self.mode = 0  # MANUAL
         self.armed = False
         self.pose = Pose(0.0, 0.0, 0.0)
@@ -397,6 +400,11 @@ class FakeAutopilot(TransportPeer):
             self.commands.put_nowait(msg)
         elif msg.get_type() == "COMMAND_LONG":
             self._command(msg)
+        elif msg.get_type() == "PARAM_REQUEST_READ" and msg.param_id in self.params:
+            names = list(self.params)
+            self.conn.mav.param_value_send(
+                msg.param_id.encode("ascii"), self.params[msg.param_id],
+                mavlink.MAV_PARAM_TYPE_REAL32, len(names), names.index(msg.param_id))
 
     def _ack(self, msg: Any, result: int) -> None:
         self.conn.mav.command_ack_send(msg.command, result)

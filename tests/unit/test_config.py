@@ -104,10 +104,21 @@ def test_the_daemon_s_one_start_ramp_is_the_path_s_the_tracker_adds_none_unless_
     from neurotrack.service.control.compose import tracker_of
 
     for config in (load_config(None), load_config(ROOT / "deploy" / "neurotrack.yaml")):
-        assert getattr(tracker_of(config), "params").tau_s == 0.0
+        assert getattr(tracker_of(config), "params").tau_s == 0.0  # noqa: B009
         assert config.path.start_tau_s > 0.0
     asked = load_config(_write(tmp_path, "controller:\n  tau_s: 0.3\n"))
-    assert getattr(tracker_of(asked), "params").tau_s == 0.3
+    assert getattr(tracker_of(asked), "params").tau_s == 0.3  # noqa: B009
+
+
+def test_a_cruise_the_governor_would_cap_is_refused_naming_the_lead_that_would_reach_it(
+        ) -> None:
+    fast = {"path.cruise_speed_mps": 2.0, "limits.max_speed_mps": 2.0}
+    with pytest.raises(ConfigError, match=(
+            r"path\.cruise_speed_mps: 2 m/s would never be reached: .* path\.max_lead_m "
+            r"\(1 m\) .* caps it at 0\.80 m/s .* raise path\.max_lead_m to at least 5\.2 m")):
+        load_config(None, fast)
+    assert load_config(None, {**fast, "path.max_lead_m": 5.2}).path.cruise_speed_mps == 2.0
+    assert load_config(None).path.cruise_speed_mps == 0.8  # the stock cruise is reachable
 
 
 def test_the_bounded_turn_tracker_and_its_turn_gains_load(tmp_path: Path) -> None:

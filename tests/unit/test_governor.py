@@ -264,3 +264,29 @@ def test_lead_and_speed_steps_stay_bounded_whatever_the_robot_does(
             assert desired.v <= path.speed_at_s(governor.s_m) + 1e-9
             last_v = desired.v
             s_robot = min(s_robot + speed * DT, path.length_m)
+
+
+def _top_speed_with_rover_lagging(cruise_mps: float, max_lead_m: float,
+                                  lag_m: float = 0.2) -> float:
+    """The fastest reference speed on a 100 m straight, the rover lag_m behind the
+    last reference point (so lag_m + v dt behind the new one)."""
+    from neurotrack.waypoints import PathLimits, WaypointPath
+
+    limits = PathLimits(cruise_speed_mps=cruise_mps, max_accel_mps2=0.5)
+    path = WaypointPath.build([(0.0, 0.0), (100.0, 0.0)], limits)
+    gov = ReferenceGovernor(path, max_lead_m)
+    top, desired = 0.0, gov.desired()
+    for _ in range(3000):  # 60 s at 50 Hz
+        desired = gov.advance(0.02, Pose(max(desired.x - lag_m, 0.0), 0.0, 0.0))
+        top = max(top, desired.v)
+    return top
+
+
+def test_the_braking_curve_caps_the_cruise_at_the_reachable_speed_it_names() -> None:
+    from neurotrack.governor import lead_needed_m, reachable_speed_mps
+
+    capped = _top_speed_with_rover_lagging(2.0, 1.0)
+    assert capped == pytest.approx(reachable_speed_mps(0.5, 1.0), abs=0.03)
+    assert capped < 0.9  # the 2.0 m/s asked for is never reached
+    lead = lead_needed_m(2.0, 0.5)  # (the rover is one step further behind than lag_m)
+    assert _top_speed_with_rover_lagging(2.0, lead, lag_m=0.15) == pytest.approx(2.0, abs=1e-6)
