@@ -39,15 +39,18 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from neurotrack.service.mission.model import Mission
+from neurotrack.service.mission.model import Mission, MissionItem, build_mission
 from neurotrack.service.mission.pathcheck import path_problem
 
+from neurotrack.frames import xy_enu_to_ned
 from neurotrack.path_geometry import clean_points, fit_corners, lay_pieces
 from neurotrack.speed_profile import grid_size
 from neurotrack.waypoints import MAX_PATH_NODES, PathLimits, WaypointPath
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE_HZ = 50.0
+MAV_FRAME_LOCAL_NED = 1
+MAV_CMD_NAV_WAYPOINT = 16
 SIDE_M = 14_000.0
 
 
@@ -85,7 +88,11 @@ def fine_nodes(points: list[tuple[float, float]], limits: PathLimits) -> int:
 
 
 def mission_of(points: list[tuple[float, float]]) -> Mission:
-    return Mission(waypoints_enu=tuple(points), waypoint_seqs=tuple(range(len(points))))
+    """The mission the server would store for these local waypoints (MAV_FRAME_LOCAL_NED
+    NAV_WAYPOINTs, decoded and validated as an upload is)."""
+    items = [MissionItem(seq, MAV_FRAME_LOCAL_NED, MAV_CMD_NAV_WAYPOINT, *xy_enu_to_ned(x, y))
+             for seq, (x, y) in enumerate(points)]
+    return build_mission(items, origin=None, local_int_scale=None)
 
 
 def in_process_rows() -> list[str]:
@@ -98,6 +105,9 @@ def in_process_rows() -> list[str]:
         result, secs, peak = measured(lambda p=points, lim=limits: path_problem(
             mission_of(p), lim))
         verdict = "accepted" if result is None else f"refused ({result[1][:48]}...)"
+        if (result is None) != (limits is default):  # the table is only worth its premise
+            expected = "accepted" if limits is default else "a refusal"
+            raise RuntimeError(f"{name}: expected {expected}, got {verdict}")
         rows.append(f"| {name} | {len(points)} items | {verdict} | {secs:.3f} s | {peak:.1f} MB |")
     for name, points, limits in (("build", big, default), ("refused: build", wide, wide_limits)):
         result, secs, peak = measured(lambda p=points, lim=limits: WaypointPath.build(p, lim))
