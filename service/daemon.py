@@ -669,7 +669,7 @@ class Daemon:
         item's seq (None without a mission)."""
         if self.progress is None:
             return self._item_seq(record.waypoint_index)
-        vehicle = self._vehicle
+        vehicle = self._heard_vehicle(record.t)  # a lost vehicle's mode is unknown, not stale
         current = self.progress.update(
             record.t, tracking=record.state == "tracking", waypoint_index=record.waypoint_index,
             reached_index=record.reached_index, complete=record.mission_complete,
@@ -700,9 +700,14 @@ class Daemon:
             x_m=None if pose is None else pose.x, y_m=None if pose is None else pose.y,
             speed_mps=None if pose is None else self._speed_mps,
             command_speed_mps=record.command.v)
-        timeout_s = self.config.safety.vehicle_timeout_s
-        lost = vehicle is None or record.t - vehicle.stamp_s > timeout_s
-        return snap.without_vehicle() if lost else snap
+        return snap if self._heard_vehicle(record.t) is not None else snap.without_vehicle()
+
+    def _heard_vehicle(self, now: float) -> VehicleStatus | None:
+        """The last vehicle status, or None if none was heard for safety.vehicle_timeout_s."""
+        vehicle = self._vehicle
+        if vehicle is None or now - vehicle.stamp_s > self.config.safety.vehicle_timeout_s:
+            return None
+        return vehicle
 
     def _item_seq(self, waypoint_index: int | None) -> int | None:
         """The mission seq of a waypoint index (ground stations count items, home = 0)."""

@@ -46,6 +46,17 @@ def _listen(conn: Any, sitl: Sitl, seconds: float) -> list[tuple[float, Any]]:
     return got
 
 
+def _listen_for(conn: Any, seconds: float) -> list[tuple[float, Any]]:
+    """(real time, message) from 1/191 for ``seconds`` (the simulator may be gone)."""
+    got: list[tuple[float, Any]] = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        msg = conn.recv_match(blocking=True, timeout=0.1)
+        if msg is not None and (msg.get_srcSystem(), msg.get_srcComponent()) == (1, 191):
+            got.append((time.monotonic(), msg))
+    return got
+
+
 def test_a_ground_station_sees_the_current_item_and_each_waypoint_reached(sitl: Sitl) -> None:
     from pymavlink import mavutil
 
@@ -59,9 +70,12 @@ def test_a_ground_station_sees_the_current_item_and_each_waypoint_reached(sitl: 
         outcome = run_transfer(conn, upload)
         assert outcome.ok, outcome.reason
         heard = _listen(conn, sitl, seconds=60.0)
+        truth = sitl.wait_sim()
+        # The simulator has stopped: once the daemon has lost its vehicle (3 s on its
+        # clock), MISSION_CURRENT says the vehicle's mode is unknown, not still GUIDED.
+        lost = _listen_for(conn, 4.0 / sitl.speedup + 2.0)
     finally:
         conn.close()
-    truth = sitl.wait_sim()
     sitl.stop_daemon()
 
     reached = [m.seq for _, m in heard if m.get_type() == "MISSION_ITEM_REACHED"]
@@ -82,6 +96,10 @@ def test_a_ground_station_sees_the_current_item_and_each_waypoint_reached(sitl: 
     assert all(math.isfinite(v) for v in values)
     texts = [m.text for _, m in heard if m.get_type() == "STATUSTEXT"]
     assert "neurotrack: reached item 3, holding 2 s" in texts
+    after_loss = [m for _, m in lost if m.get_type() == "MISSION_CURRENT"]
+    assert after_loss, sitl.daemon_text()[-2000:]
+    assert after_loss[-1].mission_mode == 0  # MISSION_MODE_UNKNOWN
+    assert after_loss[-1].mission_state == 5  # still COMPLETE: the mission, not the vehicle
     # ... and the true rover did pass each of them
     for seq, (x, y) in WAYPOINTS_ENU.items():
         assert min(math.hypot(r.x - x, r.y - y) for r in truth) < 0.5, seq
