@@ -388,6 +388,16 @@ def _only_loopback_interfaces() -> bool:
         return False
 
 
+def _is_pseudo_terminal(url: LinkUrl) -> bool:
+    """True for a serial link whose device is (or links to) a pseudo-terminal.
+
+    Anything under /dev/pts/ is a pty: a virtual cable on this machine (SITL over a
+    pty pair), never a real autopilot. A symlink counts by its target, also while that
+    target is absent (a cable unplugged at start).
+    """
+    return url.scheme == "serial" and os.path.realpath(url.device).startswith("/dev/pts/")
+
+
 def _check_links(config: Config, problems: list[ConfigProblem]) -> list[LinkUrl]:
     urls: list[LinkUrl] = []
     for key, url in (("link.url", config.link.url), ("link.gcs_url", config.link.gcs_url)):
@@ -443,7 +453,7 @@ def _check_cross(config: Config, urls: list[LinkUrl], problems: list[ConfigProbl
     if config.loop.speedup != 1.0:
         for url in urls:
             netns_ok = url.interface == "udp_multicast" and _only_loopback_interfaces()
-            if not (url.is_loopback or netns_ok):
+            if not (url.is_loopback or netns_ok or _is_pseudo_terminal(url)):
                 problems.append(ConfigProblem("loop.speedup", (
                     "accelerated time is for SITL only: every link must be loopback or "
                     f"virtual, but {str(url)!r} is not")))

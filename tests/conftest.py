@@ -35,3 +35,26 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         parts = item.path.resolve().relative_to(_TESTS).parts
         if len(parts) > 1 and parts[0] in TIERS:
             item.add_marker(parts[0])
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--fault-matrix", metavar="PATH", default=None,
+                     help="write the fault matrix's measured table (markdown) to PATH "
+                          "(tests/sitl/faultmatrix.py; docs/RELIABILITY.md)")
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter,
+                            config: pytest.Config) -> None:
+    """Print the fault matrix measured by the SITL tests that ran (if any did)."""
+    import sys
+
+    matrix = sys.modules.get("tests.sitl.faultmatrix")
+    rows = getattr(matrix, "ROWS", None)
+    if matrix is None or not rows:
+        return
+    text = matrix.table(rows)
+    terminalreporter.write_sep("=", "fault matrix (simulated seconds)")
+    terminalreporter.write_line(text)
+    path = config.getoption("--fault-matrix")
+    if path:
+        Path(path).write_text(text + "\n")

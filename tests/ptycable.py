@@ -115,7 +115,9 @@ class CableRelay:
     The peer (the simulator, ``--mavlink udpout:127.0.0.1:<port>``) sends to
     :attr:`port`; the relay replies to where the peer's datagrams come from.
     Datagrams arriving while the cable is unplugged are lost, as bytes on a pulled
-    cable are.
+    cable are. The relay reads the peer's clock from what it sends, plugged or not
+    (:attr:`peer_clock_s`: the newest ``time_boot_ms`` of its poses, in seconds), so
+    a test can say when, on the simulator's clock, the cable was pulled or replaced.
     """
 
     def __init__(self, cable: PtyCable) -> None:
@@ -129,6 +131,11 @@ class CableRelay:
         self._thread = threading.Thread(target=self._run, name="cable-relay", daemon=True)
         self.to_device = 0
         self.from_device = 0
+        self.peer_clock_s: float | None = None
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+        self._parser = mavlink2.MAVLink(None)
+        self._parser.robust_parsing = True
 
     def start(self) -> None:
         self._thread.start()
@@ -163,7 +170,13 @@ class CableRelay:
             except OSError:
                 return
             self._peer = addr
+            self._read_clock(data)
             self.to_device += self.cable.write(data)
+
+    def _read_clock(self, data: bytes) -> None:
+        for msg in self._parser.parse_buffer(data) or ():
+            if msg.get_type() in ("LOCAL_POSITION_NED", "ATTITUDE"):
+                self.peer_clock_s = msg.time_boot_ms / 1000.0
 
     def close(self) -> None:
         self._stop.set()

@@ -93,6 +93,19 @@ def read_runlog(state_dir: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+def read_runlogs(state_dir: Path) -> list[list[dict[str, str]]]:
+    """Every run log in the state directory, oldest first (one per daemon run; a run's
+    closed log is gzip-compressed, the live one is not)."""
+    import gzip
+
+    out = []
+    for path in sorted((state_dir / "runs").glob("run-*.csv*")):
+        opener = gzip.open if path.suffix == ".gz" else open
+        with opener(path, "rt", newline="") as f:
+            out.append(list(csv.DictReader(f)))
+    return out
+
+
 def closest_approach_m(truth: Sequence[TruthRow], x: float, y: float) -> float:
     """How close the true rover came to (x, y) [m]."""
     return min(math.hypot(r.x - x, r.y - y) for r in truth)
@@ -119,6 +132,7 @@ class Sitl:
     sim: subprocess.Popen[bytes] | None = None
     duration_s: float | None = None
     sim_overran: bool = False
+    link: str | None = None  # the daemon's autopilot link; None: udpin on link_port
 
     @property
     def state_dir(self) -> Path:
@@ -166,7 +180,7 @@ class Sitl:
 
     def start_daemon(self, *extra: str, config: str | None = None) -> None:
         """Start ``neurotrack run`` and wait until it is waiting for the vehicle."""
-        argv = ["run", "--link", f"udpin:127.0.0.1:{self.link_port}",
+        argv = ["run", "--link", self.link or f"udpin:127.0.0.1:{self.link_port}",
                 "--gcs", f"udpin:127.0.0.1:{self.gcs_port}", "--state-dir", str(self.state_dir),
                 "--speedup", f"{self.speedup:g}", *extra]
         if config is not None:
@@ -177,10 +191,12 @@ class Sitl:
         self.wait_for(lambda: "event=opening" in self.daemon_text(), "daemon start-up",
                       proc=self.daemon)
 
-    def start_sim(self, *extra: str, duration_s: float, faults: str | None = None) -> None:
-        """Start ``neurotrack sim`` sending to the daemon, logging ground truth."""
+    def start_sim(self, *extra: str, duration_s: float, faults: str | None = None,
+                  mavlink: str | None = None) -> None:
+        """Start ``neurotrack sim`` sending to the daemon (or to ``mavlink``), logging
+        ground truth."""
         self.duration_s = duration_s
-        argv = ["sim", "--mavlink", f"udpout:127.0.0.1:{self.link_port}",
+        argv = ["sim", "--mavlink", mavlink or f"udpout:127.0.0.1:{self.link_port}",
                 "--speedup", f"{self.speedup:g}", "--duration", f"{duration_s:g}",
                 "--log", str(self.truth_path), *extra]
         if faults is not None:

@@ -17,7 +17,15 @@ import math
 import pytest
 from neurotrack.service.config import load_config
 
-from .conftest import Sitl, TruthRow, closest_approach_m, read_runlog, states_in_order
+from . import faultmatrix
+from .conftest import (
+    Sitl,
+    TruthRow,
+    closest_approach_m,
+    read_runlog,
+    read_runlogs,
+    states_in_order,
+)
 
 pytestmark = pytest.mark.sitl
 
@@ -176,6 +184,11 @@ def test_autopilot_reboot_stops_then_auto_engage_resumes_and_finishes(sitl: Sitl
     assert closest_approach_m(truth, *end) < 0.3
     assert abs(truth[-1].v) < 0.01
     assert sitl.stop_daemon()[0] == 0
+    row = faultmatrix.measure("autopilot reboot mid-mission (2 s down)", "udp", truth,
+                              read_runlogs(sitl.state_dir), FAULT_AT_S, FAULT_AT_S + 2.0,
+                              note="recovery: autopilot back to first motion (auto-engage)")
+    assert row.over_limit == 0
+    assert row.non_finite == 0
     assert "event=vehicle_rebooted" in sitl.daemon_text()
     order = states_in_order(read_runlog(sitl.state_dir))
     assert "tracking" in order[order.index("idle", 2):], order

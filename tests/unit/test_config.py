@@ -71,6 +71,12 @@ def test_speedup_is_refused_on_a_link_that_can_leave_the_machine() -> None:
     assert ok.loop.speedup == 10.0
 
 
+def test_speedup_is_allowed_on_a_pseudo_terminal_cable() -> None:
+    # A pty cannot leave the machine: SITL over a pty pair may run accelerated.
+    ok = load_config(None, {"link.url": "/dev/pts/7,115200", "loop.speedup": 10})
+    assert ok.loop.speedup == 10.0
+
+
 def test_the_gcs_link_must_not_reuse_the_autopilot_endpoint() -> None:
     with pytest.raises(ConfigError, match=r"must differ from link\.url") as info:
         load_config(None, {"link.url": "udpin:127.0.0.1:14550",
