@@ -57,6 +57,8 @@ class Preview:
         start: the rover's pose the path starts from.
         path: the path (the rover's position first, then the waypoints still ahead).
         seqs: the mission seq of each waypoint on the path, in order.
+        first: mission index of the first waypoint on the path (None: the mission's
+            start); the ones before it the rover stands on (reached, not driven to).
     """
 
     file: WaypointFile
@@ -64,11 +66,19 @@ class Preview:
     start: Pose
     path: WaypointPath
     seqs: tuple[int, ...]
+    first: int | None = None
 
     @property
     def waypoints_enu(self) -> tuple[tuple[float, float], ...]:
         """The waypoints driven, in order [m, ENU]."""
-        return self.mission.active_waypoints_enu
+        first = self.mission.start_index if self.first is None else self.first
+        return self.mission.waypoints_enu[first:]
+
+    @property
+    def reached_at_start(self) -> tuple[int, ...]:
+        """Seqs of the waypoints the rover stands on at the start (not driven to)."""
+        first = self.mission.start_index if self.first is None else self.first
+        return self.mission.waypoint_seqs[self.mission.start_index:first]
 
 
 def _origin(file: WaypointFile) -> GlobalOrigin | None:
@@ -114,8 +124,9 @@ def build_preview(file: WaypointFile, config: Config, start: Pose | None = None)
     if failure is not None or governor is None:
         raise PreviewError(f"{file.source}: the daemon could not drive it: "
                            f"{file.in_file_terms(str(failure))}")
-    seqs = mission.waypoint_seqs[mission.start_index:]
-    return Preview(file, mission, pose, governor.path, seqs)
+    first = reference.waypoint_index
+    assert first is not None  # there is a path
+    return Preview(file, mission, pose, governor.path, mission.waypoint_seqs[first:], first)
 
 
 def table(preview: Preview) -> str:
@@ -137,6 +148,11 @@ def table(preview: Preview) -> str:
         f"  {'item':>4}  {'x [m]':>8}  {'y [m]':>8}  {'s [m]':>7}  {'speed [m/s]':>11}  "
         f"{'time [s]':>8}  {'hold [s]':>8}",
     ]
+    reached = preview.reached_at_start
+    if reached:
+        lines.insert(1, f"  (item{'s' if len(reached) > 1 else ''} "
+                        f"{', '.join(map(str, reached))} under the rover at the start: reached, "
+                        "not driven to)")
     passes = path.waypoint_s[1:]
     held = 0.0
     for seq, (x, y), s, hold in zip(preview.seqs, preview.waypoints_enu, passes, holds,

@@ -231,13 +231,37 @@ class MissionReference:
         if resume and current is not None:
             current.governor.reset_from(pose)
             return None
-        self._start = self._first_ahead()
+        self._start = self._skip_reached(pose, self._first_ahead())
         points, first_wp = self._from_rest(pose)
         failure = self._submit(pose, 0.0, points, first_wp,
                                rejoin_point=len(points) > len(self.waypoints) - self._start)
         if self.defer_builds:
             self._active = None  # from rest: zero until the new path is installed
         return failure
+
+    def _skip_reached(self, pose: Pose, start: int) -> int:
+        """The first waypoint to drive to from rest: ``start``, past any the rover already
+        stands on (within its acceptance radius, ``path.arrival_tolerance_m`` unless it
+        asks for its own), while one remains after it and it asks for no hold.
+
+        Missions start at home and the rover's pose at rest is a few mm off it: a leg
+        to a point that close points anywhere, and its start-up turn would be a loop
+        (issue 8 item 7). Such a waypoint is reached, not driven to.
+        """
+        while start < len(self.waypoints) - 1:
+            option = None if self.options is None else self.options[start]
+            if option is not None and option.hold_s > 0.0:
+                break
+            radius = (self.path_limits.arrival_tolerance_m
+                      if option is None or option.accept_radius_m is None
+                      else option.accept_radius_m)
+            x, y = self.waypoints[start]
+            if math.hypot(x - pose.x, y - pose.y) > radius:
+                break
+            _log.info("event=waypoint_skipped index=%d distance_m=%.3f: the rover is on it",
+                      start, math.hypot(x - pose.x, y - pose.y))
+            start += 1
+        return start
 
     def _from_rest(self, pose: Pose) -> tuple[tuple[tuple[float, float], ...], int]:
         """The points of a path from rest (after the rover's position) and its first_wp.

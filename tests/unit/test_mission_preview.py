@@ -80,7 +80,8 @@ def test_the_preview_is_the_path_the_daemon_builds(start: Pose, name: str) -> No
 
 
 def test_the_preview_stops_for_a_hold_and_drives_a_changed_speed() -> None:
-    preview = build_preview(_options_file(), CONFIG, Pose(0.0, 0.0, 0.0))
+    # (1 m from item 0: a rover standing on it would have it reached, not driven to.)
+    preview = build_preview(_options_file(), CONFIG, Pose(-1.0, 0.0, 0.0))
     path = preview.path
     assert preview.seqs == (0, 1, 3, 4)  # item 2 is the speed change, not a place
     at_hold = path.waypoint_s[3]  # [0] is the rover, then items 0, 1, 3, 4
@@ -114,11 +115,14 @@ def test_a_path_error_names_the_item_by_its_seq_and_line() -> None:
 
 def test_the_table_counts_items_as_ground_stations_do() -> None:
     preview = build_preview(read_mission_file(EXAMPLES / "square_global.plan"), CONFIG)
-    assert preview.seqs == (1, 2, 3, 4, 5)  # item 0 is the plan's home
+    # Item 0 is the plan's home; item 1 is at home too, under the rover: reached at once.
+    assert preview.reached_at_start == (1,)
+    assert preview.seqs == (2, 3, 4, 5)
     rows = table(preview).splitlines()
-    assert rows[0].startswith(f"{EXAMPLES / 'square_global.plan'}: 5 waypoints from (0.00, "
+    assert rows[0].startswith(f"{EXAMPLES / 'square_global.plan'}: 4 waypoints from (0.00, "
                               "0.00)")
-    assert [row.split()[0] for row in rows[2:]] == ["1", "2", "3", "4", "5"]
+    assert rows[1] == "  (item 1 under the rover at the start: reached, not driven to)"
+    assert [row.split()[0] for row in rows[3:]] == ["2", "3", "4", "5"]
     last = rows[-1].split()
     assert float(last[4]) == 0.0  # the rover stops at the last waypoint
 

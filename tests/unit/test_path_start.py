@@ -100,3 +100,41 @@ def test_the_daemon_s_start_up_turn_is_tight_only_for_a_rover_that_turns_in_plac
         SQUARE_EAST, dataclasses.replace(corners, start_turn_radius_m=radius_m), 0.0,
         math.radians(90.0))
     assert gov.path.waypoint_s == pytest.approx(expected.waypoint_s)
+
+
+def test_a_first_waypoint_under_the_rover_is_reached_not_driven_to() -> None:
+    """A mission that starts at home, the rover's pose 4 mm off it: no loop, no spin."""
+    from neurotrack.service.control.reference import MissionReference
+
+    from neurotrack.geometry import Pose
+
+    ref = MissionReference(LIMITS, max_lead_m=1.0)
+    ref.set_mission([(0.0, 0.0), (20.0, 0.0), (20.0, -20.0)], 0, keep_driving=False)
+    assert ref.begin(Pose(0.003, -0.003, math.radians(90.0)), resume=False) is None
+    gov = ref.governor
+    assert gov is not None
+    assert ref.waypoint_index == 1  # driving to the second; the first counts as reached
+    assert ref.reached_index == 0
+    home_loop = WaypointPath.build([(0.003, -0.003), (0.0, 0.0), (20.0, 0.0), (20.0, -20.0)],
+                                   LIMITS, 0.0, math.radians(90.0))
+
+    def sharpest(path: WaypointPath) -> float:  # the tightest curvature of the first 5 m
+        return max(abs(path.geometry_at_s(s)[3]) for s in np.arange(0.0, 5.0, 0.001))
+
+    # Driven to, the 4 mm leg would be a turn on the spot (a car cannot; a skid spins).
+    assert sharpest(home_loop) > 100.0
+    assert sharpest(gov.path) <= 1.0 / 0.7 + 1e-6  # a car's S onto the leg to (20, 0)
+
+
+def test_a_first_waypoint_further_than_its_radius_or_with_a_hold_is_driven_to() -> None:
+    from neurotrack.service.control.reference import MissionReference
+
+    from neurotrack.geometry import Pose
+    from neurotrack.waypoints import WaypointOptions
+
+    for start, options in (((0.5, 0.0), None),
+                           ((0.0, 0.0), [WaypointOptions(hold_s=2.0), WaypointOptions()])):
+        ref = MissionReference(LIMITS, max_lead_m=1.0)
+        ref.set_mission([start, (20.0, 0.0)], 0, keep_driving=False, options=options)
+        assert ref.begin(Pose(0.003, 0.0, 0.0), resume=False) is None
+        assert ref.waypoint_index == 0
