@@ -175,8 +175,11 @@ def _clear(args: argparse.Namespace) -> int:
 def _set_current(args: argparse.Namespace) -> int:
     with _Connection(args) as conn:
         ok, text = conn.set_current(args.seq)
-    print(text, file=sys.stdout if ok else sys.stderr)
-    return EXIT_OK if ok else EXIT_PROTOCOL
+    if not ok:
+        print(f"set-current failed: {text}", file=sys.stderr)
+        return EXIT_PROTOCOL
+    print(text)
+    return EXIT_OK
 
 
 # ---------------------------------------------------------------------- helpers

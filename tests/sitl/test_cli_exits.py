@@ -93,4 +93,4 @@ def test_every_mission_action_to_nobody_says_who_did_not_answer(action: list[str
             "ground-station endpoint this one?")
     lines = proc.stderr.splitlines()
     assert lines[0] == f"{hint} (still trying)"  # at the first timeout
-    assert lines[-1].endswith(hint)  # and when it gives up
+    assert lines[-1] == f"{action[0]} failed: {hint}"  # and when it gives up, as upload does

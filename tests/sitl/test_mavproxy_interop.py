@@ -103,14 +103,16 @@ def test_mavproxy_wp_save_downloads_what_our_cli_uploaded(rig: DaemonRig, tmp_pa
 
 
 class MavproxySession:
-    """An interactive MAVProxy on the daemon (target 1/191), fed commands on stdin.
+    """An interactive MAVProxy aimed at the daemon (target 1/191), fed commands on stdin.
 
-    A non-interactive MAVProxy runs its ``--cmd`` before it has the parameters; an
-    interactive one reads stdin, so each command can wait for the output it causes.
+    ``master`` is where MAVProxy connects: the daemon's ground-station endpoint, or an
+    autopilot that routes to the daemon (tests/ardupilot). A non-interactive MAVProxy
+    runs its ``--cmd`` before it has the parameters; an interactive one reads stdin, so
+    each command can wait for the output it causes.
     """
 
-    def __init__(self, rig: DaemonRig, folder: Path) -> None:
-        cmd = [sys.executable, str(MAVPROXY), "--master", rig.to, "--target-system", "1",
+    def __init__(self, master: str, folder: Path) -> None:
+        cmd = [sys.executable, str(MAVPROXY), "--master", master, "--target-system", "1",
                "--target-component", "191", "--no-state"]
         self.log = folder / "mavproxy.log"
         self._out = self.log.open("wb")
@@ -152,7 +154,7 @@ class MavproxySession:
 
 @pytest.fixture
 def mavproxy(rig: DaemonRig, tmp_path: Path) -> Iterator[MavproxySession]:
-    session = MavproxySession(rig, tmp_path)
+    session = MavproxySession(rig.to, tmp_path)
     try:
         session.wait(r"Detected vehicle 1:191")
         detected = time.monotonic()
