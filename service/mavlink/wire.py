@@ -77,6 +77,9 @@ class Backoff:
 class PortBusyError(OSError):
     """A serial port another process holds (flock or TIOCEXCL)."""
 
+    def __str__(self) -> str:
+        return str(self.strerror)  # the message alone, not "[Errno 11] ..." before it
+
 
 class Outage:
     """Logs one link outage: when it starts, then every ``OUTAGE_REPORT_S``, then its end.
