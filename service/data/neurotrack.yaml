@@ -128,6 +128,14 @@ path:
   start_tau_s: 0.5               # start-up ramp time constant [s]; 0 = none
   arrival_tolerance_m: 0.3       # distance to the last waypoint that counts as arrived
   max_lead_m: 1.0                # the reference waits when it leads the rover by this
+                                 # The reference brakes to stop within this lead, which
+                                 # caps its speed at sqrt(1.6 max_accel (max_lead - 0.2)):
+                                 # a cruise above that is refused at load, naming the
+                                 # max_lead_m that reaches it (2.0 m/s at 0.5 m/s^2: 5.2).
+                                 # The reference brakes to stop within this lead, which
+                                 # caps its speed at sqrt(1.6 max_accel (max_lead - 0.2)):
+                                 # a cruise above that is refused at load, naming the
+                                 # max_lead_m that reaches it (2.0 m/s at 0.5 m/s^2: 5.2).
 
 safety:
   # A pose older than this is stale: decelerate to zero and hold until it returns.

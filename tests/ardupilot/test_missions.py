@@ -112,9 +112,11 @@ def test_stock_config_cross_track_on_the_square_is_at_most_half_of_auto_s(
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="issue 8 item 7 (path start): with the first leg 90 degrees off the "
-                          "rover's heading, cross-track RMS was 0.29 m against AUTO's 0.51 m "
-                          "(car) and 0.15 m (skid) (docs/ARDUPILOT.md)")
+                   reason="issue 8 item 7: with the first leg 90 degrees off the rover's "
+                          "heading the start now rejoins the leg (skid 0.30 -> 0.04 m), but "
+                          "with the pass-through corners (96ad581) cross-track RMS is 0.27 m "
+                          "against AUTO's 0.51 m on the car (0.53) and 0.12 m against 0.15 m "
+                          "on the skid (0.75); docs/ARDUPILOT.md, 'The start'")
 @pytest.mark.parametrize("model", MODELS)
 def test_stock_config_cross_track_is_at_most_half_of_auto_s_with_the_first_leg_not_ahead(
         ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
