@@ -21,7 +21,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from neurotrack.service.config import load_config
 from neurotrack.service.mission.files import read_waypoint_file
+from neurotrack.service.parameters import ParamTable
 
 from .test_upload_roundtrip import EXAMPLES, DaemonRig
 
@@ -174,7 +176,9 @@ def _saved(rig: DaemonRig) -> dict[str, object]:
 def test_mavproxy_param_show_lists_the_daemons_tuning_with_the_configs_values(
         mavproxy: MavproxySession) -> None:
     received = int(mavproxy.wait(r"Received (\d+) parameters").split()[1])
-    assert received == 17  # 4 limits, 8 path settings, 5 neural gains (B and D as one)
+    # limits, path settings, the neural gains (B and D as one), as the stock config has them
+    assert received == len(ParamTable(load_config(None)).params)
+    assert received >= 17
     # MAVFTP is refused at once, so the parameters came within a few seconds, not after
     # MAVProxy's FTP timeout (11.7 s measured before the refusal existed).
     assert "FTP: request timed out" not in mavproxy.text()
@@ -182,8 +186,14 @@ def test_mavproxy_param_show_lists_the_daemons_tuning_with_the_configs_values(
     print(f"parameters {mavproxy.fetch_s:.1f} s after MAVProxy detected the daemon")
     mavproxy.command("param show *", r"PATH_TURN_R\s+\S+")
     text = mavproxy.text()
-    for name, value in (("LIM_SPEED", 1.0), ("PATH_CRUISE", 0.8), ("PATH_TURN_R", 0.7),
-                        ("CTRL_K2", 5.0), ("CTRL_BD", 3.0)):
+    config, table = load_config(None), ParamTable(load_config(None))
+    expected = {"CTRL_K2": 5.0, "CTRL_BD": 3.0}  # the neural tracker's defaults (the paper's)
+    for name in ("LIM_SPEED", "PATH_CRUISE", "PATH_TURN_R"):
+        param = table.find(name)
+        assert param is not None, name
+        section, key = param.keys[0].split(".")
+        expected[name] = getattr(getattr(config, section), key)  # the stock config's value
+    for name, value in expected.items():
         shown = re.search(rf"^{name}\s+(\S+)", text, re.M)
         assert shown is not None, (name, text)
         assert float(shown.group(1)) == pytest.approx(value, rel=1e-6), name  # (float32)
