@@ -14,6 +14,7 @@ the rows (s0, L, x0, y0, th0, k0, c) of ``neurotrack.path_geometry``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -55,6 +56,10 @@ class PathLimits:
             path starts from rest off the leg's direction [m]; None = ``corner_radius_m``.
             A vehicle that turns in place (skid steering) can take a tight one; a car
             needs at least its own turning radius.
+        skid_turn_radius_m: the corner radius for a vehicle that turns in place [m];
+            None = ``turn_radius_m`` whatever the vehicle. The path uses
+            ``turn_radius_m``; :meth:`for_steering` puts this one in its place for a
+            skid (a car needs the wider corner, a skid's strays less from the legs).
     """
 
     cruise_speed_mps: float = 1.0
@@ -66,6 +71,7 @@ class PathLimits:
     arrival_tolerance_m: float = 0.3
     swerve_yaw_rate_rad_s: float = 0.0
     start_turn_radius_m: float | None = None
+    skid_turn_radius_m: float | None = None
 
     def __post_init__(self) -> None:
         _positive("cruise_speed_mps", self.cruise_speed_mps)
@@ -79,6 +85,15 @@ class PathLimits:
         _positive("swerve_yaw_rate_rad_s", self.swerve_yaw_rate_rad_s, allow_zero=True)
         if self.start_turn_radius_m is not None:
             _positive("start_turn_radius_m", self.start_turn_radius_m)
+        if self.skid_turn_radius_m is not None:
+            _positive("skid_turn_radius_m", self.skid_turn_radius_m)
+
+    def for_steering(self, kind: str | None) -> PathLimits:
+        """These limits for a vehicle of steering ``kind`` ("car", "skid"; None =
+        unknown, planned as a car): a skid's corners get ``skid_turn_radius_m``."""
+        if kind != "skid" or self.skid_turn_radius_m is None:
+            return self
+        return dataclasses.replace(self, turn_radius_m=self.skid_turn_radius_m)
 
     @property
     def min_turn_radius_m(self) -> float:

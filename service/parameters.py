@@ -95,6 +95,8 @@ _PATH = (
     ("PATH_TURN_R", "path.turn_radius_m", "m", "corner radius; 0: the tightest the limits allow"),
     ("PATH_SWERVE", "path.swerve_yaw_rate_rad_s", "rad/s",
      "yaw rate of the swerve that puts a corner through its waypoint; 0: round it"),
+    ("PATH_SKID_R", "path.skid_turn_radius_m", "m",
+     "corner radius for a skid (it turns in place); 0: PATH_TURN_R"),
     ("PATH_TAU", "path.start_tau_s", "s", "time constant of the start-up ramp; 0: none"),
     ("PATH_ARRIVE", "path.arrival_tolerance_m", "m", "a waypoint is reached within this"),
     ("PATH_LEAD", "path.max_lead_m", "m", "how far the reference may run ahead"),
@@ -192,7 +194,7 @@ def params_for(kind: str) -> tuple[Param, ...]:
     """The parameters of a configuration whose tracker is ``kind``, in index order."""
     params = [Param(name, (key,), unit, what, APPLY_NOW) for name, key, unit, what in _LIMITS]
     for name, key, unit, what in _PATH:
-        none_value = 0.0 if key == "path.turn_radius_m" else None
+        none_value = 0.0 if key in ("path.turn_radius_m", "path.skid_turn_radius_m") else None
         params.append(Param(name, (key,), unit, what, APPLY_PATH, none_value))
     gains = tracker_gains(kind)
     for tied, (name, unit, what) in _TIED.items():

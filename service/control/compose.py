@@ -26,7 +26,8 @@ def path_limits_of(config: Config) -> PathLimits:
         max_lateral_accel_mps2=path.max_lateral_accel_mps2,
         max_yaw_rate_rad_s=path.max_yaw_rate_rad_s, turn_radius_m=path.turn_radius_m,
         start_tau_s=path.start_tau_s, arrival_tolerance_m=path.arrival_tolerance_m,
-        swerve_yaw_rate_rad_s=path.swerve_yaw_rate_rad_s)
+        swerve_yaw_rate_rad_s=path.swerve_yaw_rate_rad_s,
+        skid_turn_radius_m=path.skid_turn_radius_m)
 
 
 def rover_limits_of(config: Config) -> RoverLimits:

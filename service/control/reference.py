@@ -401,7 +401,7 @@ class MissionReference:
                           *(f"item {seq}" for seq in named))
             else:
                 labels = ("the rover's position", *(f"item {seq}" for seq in named))
-        limits = self.path_limits
+        limits = self.path_limits.for_steering(self.steering)
         if limits.start_turn_radius_m is None:
             radius = (SKID_START_TURN_RADIUS_M if self.steering == "skid"
                       else CAR_START_TURN_RADIUS_M)

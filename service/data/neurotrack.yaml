@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: MIT
 # neurotrack daemon configuration (/etc/neurotrack/neurotrack.yaml).
 #
-# Every key is shown with its built-in default; delete what you do not change.
+# Every key is shown with its built-in default (controller.k2 and k3 excepted: see
+# there); delete what you do not change.
 # `neurotrack config --defaults` prints this file; `neurotrack config check FILE`
 # validates yours. The file is read with yaml.safe_load and validated at start-up:
 # any problem (unknown key, wrong type, value out of range, bad URL) is reported
@@ -71,7 +72,10 @@ controller:
   # | pure_pursuit.
   type: neural
   # Gains of the chosen type only (another type's gain is an error); omitted ones
-  # take their defaults (shown: the paper's straight-line run).
+  # take their defaults: the paper's straight-line run (a 5, b = d 3, k2 5, k3 2),
+  # except k2 and k3 shown here, 10 and 3, not 5 and 2: in a corner a rover that turns
+  # less than commanded (ArduPilot's SITL car) runs wide by about that shortfall over
+  # k2 x speed, and k3 keeps the stiffer lateral loop damped (docs/ARDUPILOT.md, "Corners").
   # neural: a (A) [1/s], b (B) and d (D) [m/s] (b must equal d), k2, k3, tau_s [s].
   # neural_bounded: the neural gains plus a_w (Aw) [1/s] and b_w (Bw) [rad/s], the turn
   #   neuron's rate and bound (defaults 10, 10; keep a_w * k3 > k2 * cruise speed, and
@@ -81,8 +85,8 @@ controller:
   a: 5.0
   b: 3.0
   d: 3.0
-  k2: 5.0
-  k3: 2.0
+  k2: 10.0
+  k3: 3.0
   # The tracker's own start-up ramp [s] (on vd and wd, from each engagement). 0: the
   # path's start_tau_s below is the one start-up ramp; a value here stacks a second
   # one and delays the first motion (docs/ARDUPILOT.md, "The start").
@@ -118,9 +122,12 @@ path:
   max_accel_mps2: 0.5
   max_lateral_accel_mps2: 0.5
   max_yaw_rate_rad_s: 0.8        # <= limits.max_yaw_rate_rad_s
-  turn_radius_m: 1.0             # corner radius [m]; null: the tightest at cruise speed.
-                                 # At least the vehicle's turning radius (ArduPilot's
+  turn_radius_m: 1.3             # corner radius [m]; null: the tightest at cruise speed.
+                                 # Wider than the vehicle's turning radius (ArduPilot's
                                  # SITL car: ~0.9 m; docs/ARDUPILOT.md, "Corners")
+  skid_turn_radius_m: 1.0        # the corner radius for a skid (limits.steering, or as
+                                 # detected): it turns in place, so its corners can be
+                                 # tighter and stray less; null: turn_radius_m
   swerve_yaw_rate_rad_s: 0.05    # > 0: a corner passes through its waypoint: the path
                                  # swerves out a little before and after the turn, at
                                  # this yaw rate at most. 0: the corner is rounded inside

@@ -142,3 +142,31 @@ def test_a_plan_exists_up_to_the_largest_deflection_and_not_beyond() -> None:
 def test_a_negative_swerve_rate_is_refused_by_name() -> None:
     with pytest.raises(ValueError, match="swerve_yaw_rate_rad_s"):
         PathLimits(swerve_yaw_rate_rad_s=-0.1)
+
+
+@pytest.mark.parametrize(("steering", "radius_m"), [(None, 1.3), ("car", 1.3), ("skid", 0.8)])
+def test_a_skid_s_corners_get_its_own_radius_and_anything_else_the_turn_radius(
+        steering: str | None, radius_m: float) -> None:
+    limits = PathLimits(**{**_fields(STOCK), "turn_radius_m": 1.3, "skid_turn_radius_m": 0.8})
+    assert limits.for_steering(steering).corner_radius_m == radius_m
+    plain = PathLimits(**{**_fields(STOCK), "turn_radius_m": 1.3})
+    assert plain.for_steering(steering) is plain  # no skid radius: the same limits
+
+
+@pytest.mark.parametrize(("steering", "radius_m"), [(None, 1.3), ("skid", 0.8)])
+def test_the_daemon_builds_a_skid_s_corners_with_the_skid_radius(
+        steering: str | None, radius_m: float) -> None:
+    from neurotrack.service.control.reference import MissionReference
+
+    from neurotrack.geometry import Pose
+
+    limits = PathLimits(**{**_fields(STOCK), "turn_radius_m": 1.3, "skid_turn_radius_m": 0.8})
+    ref = MissionReference(limits, max_lead_m=1.0)
+    ref.steering = steering
+    ref.set_mission(SQUARE[1:], 0, keep_driving=False)
+    assert ref.begin(Pose(0.0, 0.0, math.radians(90.0)), resume=False) is None
+    gov = ref.governor
+    assert gov is not None
+    trace = _trace(gov.path, step_m=0.02)
+    assert float(np.max(np.abs(trace["k"]))) == pytest.approx(1.0 / radius_m, rel=1e-3)
+    assert max(_closest(trace, p) for p in SQUARE[1:]) <= 0.05
