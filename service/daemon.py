@@ -219,7 +219,10 @@ class Daemon:
         except MissionStoreError as exc:
             raise InitializationError(f"stored mission is unusable: {exc}") from exc
         if following:
-            self.control.set_mission((), 0, absent=NO_AUTOPILOT_MISSION_YET)
+            # Nothing yet, as found at start-up: not a mission command, which with
+            # auto_engage would put an engagement in force before the operator's.
+            self.control.set_mission((), 0, origin=MissionOrigin.STORED,
+                                     absent=NO_AUTOPILOT_MISSION_YET)
         current = server.current
         if current is not None and not current.is_empty:
             self._reload(current)
