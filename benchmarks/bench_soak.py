@@ -150,15 +150,20 @@ def _sample(args: argparse.Namespace, daemon: subprocess.Popen[bytes],
             sim_s: float) -> tuple[list[Sample], dict[str, float]]:
     began = time.monotonic()
     samples: list[Sample] = []
-    uploads, completed_seen, next_sample = 1, 0, 0.0
+    uploads, completed_seen, next_sample, rest_line = 1, 0, 0.0, -1
+    ends: list[str] = []
     cap_bytes = int(args.keep_mb * 1024 * 1024)
     max_runs = 0
     while sim.poll() is None and time.monotonic() - began < sim_s / args.speedup + 60.0:
         if daemon.poll() is not None:
             raise RuntimeError(f"the daemon exited {daemon.returncode}")
-        completed = daemon_log.read_text().count("new=holding reason='mission complete'")
-        if completed > completed_seen:  # the loop is done: drive it again
-            completed_seen = completed
+        text = daemon_log.read_text()
+        completed_seen = text.count("new=holding reason='mission complete'")
+        states = [line for line in text.splitlines() if "event=state " in line]
+        at_rest = states and (" new=holding " in states[-1] or " new=idle " in states[-1])
+        if at_rest and len(states) != rest_line:  # done, or stopped for a reason: again
+            rest_line = len(states)
+            ends.append(states[-1].split("reason=", 1)[-1])
             _upload(gcs)
             uploads += 1
         max_runs = max(max_runs, _dir_bytes(state / "runs"))
@@ -166,7 +171,7 @@ def _sample(args: argparse.Namespace, daemon: subprocess.Popen[bytes],
         if elapsed >= next_sample:
             next_sample += args.sample_s
             samples.append(Sample(elapsed, elapsed * args.speedup, _rss_mb(daemon.pid),
-                                  _fds(daemon.pid), _dir_bytes(state / "runs"), completed))
+                                  _fds(daemon.pid), _dir_bytes(state / "runs"), completed_seen))
         time.sleep(0.2)
     samples.append(Sample(time.monotonic() - began, (time.monotonic() - began) * args.speedup,
                           _rss_mb(daemon.pid), _fds(daemon.pid), _dir_bytes(state / "runs"),
@@ -177,7 +182,11 @@ def _sample(args: argparse.Namespace, daemon: subprocess.Popen[bytes],
     files = sorted(p.name for p in (state / "runs").iterdir())
     extra = {"uploads": uploads, "cap_bytes": cap_bytes, "max_runs_bytes": max_runs,
              "missed_ticks": missed, "run_files": len(files),
-             "stale_stops": text.count("reason='pose stale or rejected'")}
+             "stale_stops": text.count("reason='pose stale or rejected'"),
+             "other_ends": sum(1 for e in ends if e != "'mission complete'")}
+    others = sorted({e for e in ends if e != "'mission complete'"})
+    if others:
+        print("re-uploaded after:", "; ".join(others))
     return samples, extra
 
 
@@ -191,19 +200,21 @@ def report(args: argparse.Namespace, samples: list[Sample], extra: dict[str, flo
               f"{s.runs_bytes / 2**20:.2f} | {s.missions} |")
     warm = next((s for s in samples if s.missions >= 1), samples[0])
     growth = samples[-1].rss_mb - warm.rss_mb
-    fds = {s.fds for s in samples}
+    fds = {s.fds for s in samples if s.real_s >= warm.real_s}  # after start-up
     over_cap = extra["max_runs_bytes"] > extra["cap_bytes"]
     # Bytes per simulated hour while the runs/ folder was still below the cap (before
     # retention deleted anything): what a week of looping missions would write.
     below = [s for s in samples if s.runs_bytes < 0.9 * extra["cap_bytes"] and s.sim_s > 0]
     rate = below[-1].runs_bytes / below[-1].sim_s * 3600.0 if below else float("nan")
     print()
-    print(f"missions completed: {samples[-1].missions} (uploads {extra['uploads']:.0f}); "
+    print(f"missions completed: {samples[-1].missions} (uploads {extra['uploads']:.0f}, "
+          f"{extra['other_ends']:.0f} after a stop for another reason); "
           f"missed ticks {extra['missed_ticks']:.0f}; stale-pose stops {extra['stale_stops']:.0f}")
     print(f"RSS: {samples[0].rss_mb:.1f} MB at start, {warm.rss_mb:.1f} MB after the first "
           f"mission, {samples[-1].rss_mb:.1f} MB at the end: growth {growth:+.2f} MB "
           f"(limit {RSS_GROWTH_LIMIT_MB:g})")
-    print(f"open fds: {min(fds)}..{max(fds)}")
+    print(f"open fds after the first mission: {min(fds)}..{max(fds)} (at start-up "
+          f"{samples[0].fds})")
     print(f"runs/: at most {extra['max_runs_bytes'] / 2**20:.2f} MB of a "
           f"{extra['cap_bytes'] / 2**20:.2f} MB cap, {extra['run_files']:.0f} files at the end")
     print(f"run-log bytes per simulated hour of looping missions: {rate / 2**20:.2f} MB "
@@ -220,9 +231,14 @@ def main() -> int:
     parser.add_argument("--sample-s", type=float, default=30.0, help="real seconds between samples")
     parser.add_argument("--run-log-max-mb", type=float, default=2.0)
     parser.add_argument("--keep-mb", type=float, default=6.0)
+    parser.add_argument("--work-dir", type=Path, help="keep the state dir and logs here")
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory(prefix="neurotrack-soak-") as tmp:
-        samples, extra = soak(args, Path(tmp))
+    if args.work_dir is not None:  # kept afterwards (daemon.log, runs/)
+        args.work_dir.mkdir(parents=True, exist_ok=True)
+        samples, extra = soak(args, args.work_dir)
+    else:
+        with tempfile.TemporaryDirectory(prefix="neurotrack-soak-") as tmp:
+            samples, extra = soak(args, Path(tmp))
     return report(args, samples, extra)
 
 

@@ -370,13 +370,19 @@ def _download(gcs_port: int) -> tuple[int, ...]:
 def test_a_daemon_killed_during_a_mission_save_restarts_clean_with_the_old_or_new_mission(
         sitl: Sitl) -> None:
     old = [(2.0, float(n)) for n in range(3)]
-    new = [(1.0 + 0.01 * n, 5.0 + 0.5 * n) for n in range(1500)]  # a long write
     sitl.store_mission(old)
     sitl.start_daemon()
     sitl.wait_for(lambda: "event=ready" in sitl.daemon_text(), "ready", proc=sitl.daemon)
     store = MissionStore(sitl.state_dir / "mission.json")
-    killed = _kill_during_save(sitl, store, new)
-    assert killed, "the upload's save was not caught in flight"
+    # Long writes (1500 items); on a loaded machine the poll may miss one, then the next
+    # upload is tried, and the mission before it is the old one.
+    for attempt in range(4):
+        new = [(1.0 + 0.01 * n, 5.0 + 0.5 * n + attempt) for n in range(1500)]
+        if _kill_during_save(sitl, store, new):
+            break
+        old = new
+    else:
+        pytest.fail("no upload's save was caught in flight in 4 tries")
     sitl.daemon_log.rename(sitl.tmp / "daemon-killed.log")
     began = time.monotonic()
     sitl.start_daemon()
