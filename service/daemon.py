@@ -58,7 +58,7 @@ from .mavlink.progress import MissionProgress, MissionView
 from .mavlink.replay import ReplayWindow, window_for, write_snapshot
 from .mavlink.telemetry import StatusSnapshot, Telemetry
 from .mavlink.transport import MavlinkTransport
-from .mission.follower import AutopilotMission, Followed
+from .mission.follower import NOT_YET, AutopilotMission, Followed
 from .mission.model import Mission
 from .mission.pathcheck import path_problem
 from .mission.progress import Progress, ProgressStore, mission_fingerprint
@@ -94,7 +94,6 @@ REBOOT_GAP_S = 1.5  # clock seconds without a heartbeat (1 Hz) that can mean a r
 #: Uploads, clears and set-current to 1/191 while the daemon follows the autopilot.
 FOLLOWING = ("mission.source is autopilot: the daemon drives the autopilot's own mission; "
              "upload to the autopilot (1/1) and set its current item there")
-NO_AUTOPILOT_MISSION_YET = "the autopilot's mission has not been downloaded yet"
 MISSION_CLOCK = time.monotonic  # the mission server's time: real seconds (see below)
 # A state change is logged at the level its STATUSTEXT severity means.
 SEVERITY_LEVEL = {Severity.ERROR: logging.ERROR, Severity.WARNING: logging.WARNING,
@@ -221,8 +220,7 @@ class Daemon:
         if following:
             # Nothing yet, as found at start-up: not a mission command, which with
             # auto_engage would put an engagement in force before the operator's.
-            self.control.set_mission((), 0, origin=MissionOrigin.STORED,
-                                     absent=NO_AUTOPILOT_MISSION_YET)
+            self._autopilot_mission_awaited(NOT_YET)
         current = server.current
         if current is not None and not current.is_empty:
             self._reload(current)
@@ -235,9 +233,14 @@ class Daemon:
         follower = AutopilotMission(send=link.send, clock=MISSION_CLOCK,
                                     origin=lambda: self.origin, on_mission=self._on_followed,
                                     check=self._path_problem, executor=self._checker,
-                                    own_ids=ids, autopilot=autopilot)
+                                    own_ids=ids, autopilot=autopilot,
+                                    on_waiting=self._autopilot_mission_awaited)
         link.add_handler(lambda msg, _link: follower.handle(msg))
         self.follower = follower
+
+    def _autopilot_mission_awaited(self, reason: str) -> None:
+        """Nothing found on the autopilot yet, and why (the reason idle says)."""
+        self.control.set_mission((), 0, origin=MissionOrigin.STORED, absent=reason)
 
     def _on_followed(self, followed: Followed) -> None:
         """The autopilot's mission changed (or could not be driven): as if uploaded, under

@@ -58,10 +58,11 @@ from .protocol import (
     choose_reply_scale,
 )
 
-__all__ = ["POLL_S", "RETRY_S", "AutopilotMission", "Followed"]
+__all__ = ["NOT_YET", "POLL_S", "RETRY_S", "AutopilotMission", "Followed"]
 
 _log = logging.getLogger(__name__)
 
+NOT_YET = "the autopilot's mission has not been downloaded yet"
 POLL_S = 3.0  # a download at least this often (real seconds)
 RETRY_S = 1.0  # after a refused or failed download
 MISSION_CURRENT = "MISSION_CURRENT"
@@ -99,6 +100,10 @@ class AutopilotMission:
         executor: where the build and the check run (None: inline).
         own_ids: our (sysid, compid).
         autopilot: the autopilot's (sysid, compid).
+        on_waiting: called, before any mission was handed on, with why there is none
+            yet each time that changes (a download refused or unanswered: an
+            autopilot that holds no missions says nothing, and the operator must see
+            why nothing happens).
     """
 
     def __init__(self, *, send: Callable[[MavMessage], None], clock: Callable[[], float],
@@ -106,8 +111,10 @@ class AutopilotMission:
                  on_mission: Callable[[Followed], None],
                  check: Callable[[Mission], tuple[int, str] | None] | None = None,
                  executor: Executor | None = None, own_ids: tuple[int, int] = (1, 191),
-                 autopilot: tuple[int, int] = (1, 1)) -> None:
+                 autopilot: tuple[int, int] = (1, 1),
+                 on_waiting: Callable[[str], None] | None = None) -> None:
         self._send = send
+        self._on_waiting = on_waiting
         self._clock = clock
         self._origin = origin
         self._on_mission = on_mission
@@ -121,7 +128,7 @@ class AutopilotMission:
         self._total: int | None = None
         self._next_s = -1.0  # when the next download may start
         self.current: Mission | None = None  # the mission handed on last (None: none yet)
-        self.reason: str | None = "the autopilot's mission has not been downloaded yet"
+        self.reason: str | None = NOT_YET
         self._needs_origin = False
         self.downloads = 0
         self.failures = 0
@@ -179,12 +186,20 @@ class AutopilotMission:
             self.failures += 1
             self._next_s = now + RETRY_S
             _log.info("event=autopilot_mission_download_failed reason=%r", outcome.reason)
+            if self.current is None:
+                self._waiting(f"{NOT_YET}: {outcome.reason}")
             return
         self.downloads += 1
         if outcome.items == self._items:
             return  # unchanged
         self._items = outcome.items
         self._build(outcome.items, self._seq)
+
+    def _waiting(self, reason: str) -> None:
+        if reason != self.reason:
+            self.reason = reason
+            if self._on_waiting is not None:
+                self._on_waiting(reason)
 
     # ----------------------------------------------------------------- building
 

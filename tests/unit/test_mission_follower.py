@@ -74,8 +74,10 @@ class Rig:
         def send(msg: Any) -> None:  # packed and parsed, as on a link
             self.autopilot.receive(us.decode(bytearray(msg.pack(us))))
 
+        self.waiting: list[str] = []
         self.follower = AutopilotMission(send=send, clock=lambda: self.now,
-                                         origin=lambda: self.origin, on_mission=self.got.append)
+                                         origin=lambda: self.origin, on_mission=self.got.append,
+                                         on_waiting=self.waiting.append)
 
     def run(self, seconds: float, step: float = 0.05) -> None:
         """Let time pass, delivering the autopilot's answers (bounded)."""
@@ -198,4 +200,22 @@ def test_a_silent_autopilot_costs_retries_not_the_follower() -> None:
     assert rig.follower.failures >= 1
     autopilot.silent = False
     rig.run(POLL_S + RETRY_S + 1.0)
+    assert rig.got[-1].mission.waypoint_seqs == (1, 2, 3)
+
+
+def test_an_autopilot_that_never_answers_is_the_reason_nothing_is_driven_said_once() -> None:
+    autopilot = FakeAutopilot()
+    autopilot.silent = True  # as neurotrack sim, which holds no mission
+    rig = Rig(autopilot)
+    rig.run(30.0, step=0.1)
+    assert rig.follower.failures >= 2
+    assert rig.waiting == ["the autopilot's mission has not been downloaded yet: timeout: no "
+                           "reply from 1/1 after 5 retries (MISSION_REQUEST_LIST)"]
+    assert rig.follower.reason == rig.waiting[0]
+    autopilot.silent = False
+    rig.run(POLL_S + RETRY_S + 1.0)
+    assert rig.got[-1].reason is None
+    autopilot.silent = True  # a mission is followed: a failed download keeps it, says nothing
+    rig.run(30.0, step=0.1)
+    assert len(rig.waiting) == 1
     assert rig.got[-1].mission.waypoint_seqs == (1, 2, 3)
