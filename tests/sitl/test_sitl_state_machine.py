@@ -69,38 +69,54 @@ def _decided(runlog: list[dict[str, str]]) -> list[tuple[float, float, float]]:
             for r in runlog]
 
 
-def _index(decided: list[tuple[float, float, float]], v: float, w: float, start: int) -> int:
-    for i in range(start, len(decided)):
-        if abs(decided[i][1] - v) <= SAME_COMMAND and abs(decided[i][2] - w) <= SAME_COMMAND:
-            return i
-    raise AssertionError(f"the rover got ({v}, {w}), which the daemon never sent after tick "
-                         f"{start}")
+def _same(decided: tuple[float, float, float], v: float, w: float) -> bool:
+    return abs(decided[1] - v) <= SAME_COMMAND and abs(decided[2] - w) <= SAME_COMMAND
+
+
+# How much later than the first motion command any command may reach the rover [sim s]:
+# the daemon's and the simulator's clocks are matched on that first command, so this is
+# the spread of delivery delays, on a loaded machine too. It is short against the seconds
+# between the ramp-up and a fault, so a command is looked for only among the ticks around
+# the time the rover got it: cruise and ramp speeds recur within SAME_COMMAND over a run,
+# and matching a stop-ramp step to a tick seconds earlier once failed a fresh clone's CI.
+MATCH_WINDOW_S = 0.5
+
+
+def _clock_offset(truth: list[TruthRow], decided: list[tuple[float, float, float]]) -> float:
+    """Simulator time minus daemon time [s], from the first motion command the rover got
+    (a start from rest: its speed is met once early in a run) and the tick that decided it;
+    it includes that command's delivery delay (>= 0)."""
+    first = next(r for r in truth if r.v_cmd != 0.0)
+    tick = next((d for d in decided if _same(d, first.v_cmd, first.w_cmd)), None)
+    assert tick is not None, f"the rover got {first}, which the daemon never sent"
+    return first.t - tick[0]
 
 
 def _assert_no_jumps(truth: list[TruthRow], runlog: list[dict[str, str]], start_s: float,
                      end_s: float) -> None:
-    """Each change of the commanded v, w the rover saw is within the limits, over the time
-    between the two commands' ticks on the daemon's clock (from its run log).
+    """Between ``start_s`` and ``end_s`` (simulator time) every command the rover got is
+    one the daemon decided around then, and the daemon's commands over that time change
+    no more per tick than the limits allow (so neither can any two the rover got).
 
-    Timing a change by when it reached the rover would count delivery jitter: under
-    load two commands a tick apart can arrive within one physics step. The daemon's
-    own stamps do not depend on that, and every command the rover saw must be one the
-    daemon decided.
+    The limits are judged on the daemon's own ticks (deadlines from its run log, rounded
+    to whole ticks: the grid may shift a little to meet the poses), not on when commands
+    reached the rover: under load two commands a tick apart can arrive within one physics
+    step, and a command can be overtaken by the next.
     """
-    rows = [r for r in truth if start_s <= r.t <= end_s]
-    changes = [b for a, b in itertools.pairwise(rows) if (a.v_cmd, a.w_cmd) != (b.v_cmd, b.w_cmd)]
     decided = _decided(runlog)
-    cursor = 0
-    for a, b in itertools.pairwise(rows[:1] + changes):
-        i_b = _index(decided, b.v_cmd, b.w_cmd, cursor + 1)
-        # The last tick that decided a's command before b's: the time between them.
-        i_a = max(i for i in range(i_b) if abs(decided[i][1] - a.v_cmd) <= SAME_COMMAND
-                  and abs(decided[i][2] - a.w_cmd) <= SAME_COMMAND)
-        elapsed_s = round((decided[i_b][0] - decided[i_a][0]) / TICK_S) * TICK_S
-        assert abs(b.v_cmd - a.v_cmd) <= ACCEL_MPS2 * elapsed_s + 1e-5, (a, b, elapsed_s)
-        assert abs(b.w_cmd - a.w_cmd) <= (DEFAULTS.limits.max_yaw_accel_rad_s2 * elapsed_s
-                                          + 1e-5), (a, b, elapsed_s)
-        cursor = i_b
+    offset_s = _clock_offset(truth, decided)
+    window = [d for d in decided if start_s - offset_s - MATCH_WINDOW_S <= d[0]
+              <= end_s - offset_s + MATCH_WINDOW_S]
+    assert window, f"no daemon tick between {start_s} and {end_s} s (offset {offset_s:.3f} s)"
+    got = {(r.v_cmd, r.w_cmd): r.t for r in reversed(truth) if start_s <= r.t <= end_s}
+    for (v, w), t in got.items():
+        assert any(_same(d, v, w) for d in window), (
+            f"the rover got ({v}, {w}) at t={t:.3f} s, which the daemon did not send then")
+    for a, b in itertools.pairwise(window):
+        elapsed_s = max(1, round((b[0] - a[0]) / TICK_S)) * TICK_S
+        assert abs(b[1] - a[1]) <= ACCEL_MPS2 * elapsed_s + 1e-5, (a, b, elapsed_s)
+        assert abs(b[2] - a[2]) <= (DEFAULTS.limits.max_yaw_accel_rad_s2 * elapsed_s
+                                    + 1e-5), (a, b, elapsed_s)
 
 
 def _first_zero(truth: list[TruthRow], after_s: float) -> float:
@@ -160,9 +176,13 @@ def test_pilot_leaving_guided_goes_idle_at_once_and_is_never_re_engaged(sitl: Si
     assert sitl.stop_daemon()[0] == 0
     runlog = read_runlog(sitl.state_dir)
     order = states_in_order(runlog)
-    if order[-1] == "waiting":  # the simulator ended before the daemon was stopped
-        order.pop()
-    assert order[-2:] == ["tracking", "idle"]
+    # Straight from tracking to idle, and never engaged again: after that only idle, or
+    # waiting (the simulator ends before the daemon is stopped; on a loaded machine a
+    # late heartbeat can also make it wait for the vehicle, then see it idle again).
+    assert "tracking" in order, order
+    after = order[len(order) - order[::-1].index("tracking"):]
+    assert after[:1] == ["idle"], order
+    assert set(after) <= {"idle", "waiting"}, order
     first_idle = max(i for i, row in enumerate(runlog) if row["state"] == "tracking") + 1
     assert all(float(row["v_cmd"]) == 0.0 and float(row["w_cmd"]) == 0.0
                for row in runlog[first_idle:]), "motion commanded after leaving GUIDED"
