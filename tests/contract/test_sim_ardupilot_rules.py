@@ -520,9 +520,12 @@ async def test_corrupt_frames_fault_makes_every_frame_fail_its_crc(rig_factory: 
     stop = asyncio.Event()
     task = asyncio.create_task(sim.run(stop))
     try:
+        # Judged on the simulator's clock, not a real-time window (which a loaded machine
+        # stretches past the fault's end): whatever is read before sim time 2.5 s was sent
+        # before it, inside the fault.
         good, bad = 0, 0
-        deadline = time.monotonic() + 2.5 / SPEEDUP
-        while time.monotonic() < deadline:
+        deadline = time.monotonic() + 10.0
+        while sim.clock.now() < 2.5 and time.monotonic() < deadline:
             msg = conn.recv_msg()
             if msg is None:
                 await asyncio.sleep(0.001)
@@ -558,13 +561,17 @@ async def test_burst_loss_of_setpoints_lets_the_guided_timeout_stop_the_rover(
 async def test_a_mode_set_during_start_up_can_be_overwritten_when_start_up_ends(
     rig_factory: Any,
 ) -> None:
-    rig = await rig_factory(mode_reset_s=2.0)
+    # A start-up of 6 sim s (0.6 real s): the mode is set inside it even when a loaded
+    # machine delays this test by a few hundred milliseconds (2 s was too short).
+    reset_s = 6.0
+    rig = await rig_factory(mode_reset_s=reset_s)
     hb = await rig.companion.recv("HEARTBEAT", 3.0)
     assert hb.custom_mode == INITIALISING  # starting, as ArduPilot reports it
     ack = await rig.companion.command(mavlink.MAV_CMD_DO_SET_MODE, 1, GUIDED)
+    assert rig.t_s < reset_s, f"the mode was set after the start-up, at t={rig.t_s:.2f} s"
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED  # the ACK says yes ...
     assert rig.sim.plant.mode == "GUIDED"
-    await rig.sleep_sim(max(0.0, 2.5 - rig.t_s))
+    await rig.sleep_sim(max(0.0, reset_s + 0.5 - rig.t_s))
     rig.companion.drain()
     hb = await rig.companion.recv("HEARTBEAT", 3.0)
     assert hb.custom_mode == MANUAL  # ... but the vehicle came up in its boot mode
@@ -574,13 +581,16 @@ async def test_a_mode_set_during_start_up_can_be_overwritten_when_start_up_ends(
 
 
 async def test_a_rebooting_vehicle_is_silent_for_its_downtime(rig_factory: Any) -> None:
-    reboot = Fault("reboot", at_s=2.0, downtime_s=3.0)
+    reboot = Fault("reboot", at_s=2.0, downtime_s=5.0)
     rig = await rig_factory(faults=FaultSchedule((reboot,)))
     await rig.sleep_sim(max(0.0, 2.3 - rig.t_s))
-    rig.companion.drain()
-    assert await rig.companion.recv("HEARTBEAT", 2.4 / SPEEDUP) is None
+    rig.companion.drain()  # everything sent before the reboot
+    drained_s = rig.t_s
+    assert 2.0 < drained_s < 6.0, f"drained at t={drained_s:.2f} s, not early in the downtime"
+    # The next heartbeat, on the simulator's clock: none until the downtime is over
+    # (not a real-time window, which a loaded machine stretches past it).
     assert await rig.companion.recv("HEARTBEAT", 5.0) is not None
-    assert rig.t_s >= 5.0
+    assert rig.t_s >= 7.0, f"a heartbeat at t={rig.t_s:.2f} s, inside the downtime"
 
 
 def _free_port(kind: int) -> int:
