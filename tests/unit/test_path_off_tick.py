@@ -69,7 +69,7 @@ class Rig:
         return self.control.install_path(request, result, self.clock.now())
 
 
-def _first_tracking_tickpython_lines_executed(n_waypoints: int, defer: bool) -> int:
+def _first_tracking_tick_lines(n_waypoints: int, defer: bool) -> int:
     rig = Rig(defer)
     rig.control.set_mission(_zigzag(n_waypoints), 0)
     rig.feed()
@@ -79,11 +79,12 @@ def _first_tracking_tickpython_lines_executed(n_waypoints: int, defer: bool) -> 
 
 
 def test_no_tick_builds_a_path_so_its_work_does_not_grow_with_the_mission() -> None:
-    small = _first_tracking_tickpython_lines_executed(4, defer=True)
-    large = _first_tracking_tickpython_lines_executed(400, defer=True)
+    _first_tracking_tick_lines(4, defer=True)  # first-call caches warm, as in a long run
+    small = _first_tracking_tick_lines(4, defer=True)
+    large = _first_tracking_tick_lines(400, defer=True)
     assert large == small
     # The old way, inside the tick, the same first tick does orders of magnitude more.
-    inline = _first_tracking_tickpython_lines_executed(400, defer=False)
+    inline = _first_tracking_tick_lines(400, defer=False)
     assert inline > 20 * large
 
 
