@@ -18,6 +18,7 @@ exactly the files under tests/unit, tests/contract and tests/sitl:
 from __future__ import annotations
 
 import os
+from collections import defaultdict
 from pathlib import Path
 
 import pytest
@@ -43,11 +44,25 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                           "(tests/sitl/faultmatrix.py; docs/RELIABILITY.md)")
 
 
+_tier_seconds: defaultdict[str, float] = defaultdict(float)
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    """Add each test's set-up, call and teardown time to its tier's."""
+    parts = Path(report.fspath).parts
+    tier = next((part for part in parts[::-1] if part in TIERS), "other")
+    _tier_seconds[tier] += report.duration
+
+
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter,
                             config: pytest.Config) -> None:
-    """Print the fault matrix measured by the SITL tests that ran (if any did)."""
+    """One line of time per tier (for CI's budget; docs/ARDUPILOT.md quotes the tier's),
+    and the fault matrix measured by the SITL tests that ran (if any did)."""
     import sys
 
+    if _tier_seconds:
+        terminalreporter.write_line("time per tier: " + ", ".join(
+            f"{tier} {seconds:.0f} s" for tier, seconds in sorted(_tier_seconds.items())))
     matrix = sys.modules.get("tests.sitl.faultmatrix")
     rows = getattr(matrix, "ROWS", None)
     if matrix is None or not rows:
