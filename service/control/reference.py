@@ -258,8 +258,9 @@ class MissionReference:
             x, y = self.waypoints[start]
             if math.hypot(x - pose.x, y - pose.y) > radius:
                 break
-            _log.info("event=waypoint_skipped index=%d distance_m=%.3f: the rover is on it",
-                      start, math.hypot(x - pose.x, y - pose.y))
+            _log.info("event=waypoint_skipped item=%d distance_m=%.3f: the rover is on it",
+                      start if self.seqs is None else self.seqs[start],  # the mission seq
+                      math.hypot(x - pose.x, y - pose.y))
             start += 1
         return start
 
