@@ -23,6 +23,7 @@ MB). Exit status 1 if a criterion fails.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import socket
@@ -34,7 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SQUARE = [(5.0, 0.0), (5.0, 5.0), (0.0, 5.0), (0.0, 0.0)]  # ENU; starts and ends at home
+SIDE_M = 5.0  # each mission: a square of this side ahead and to the left of the rover
 RSS_GROWTH_LIMIT_MB = 5.0
 MAV_FRAME_LOCAL_NED = 1
 MAV_CMD_NAV_WAYPOINT = 16
@@ -65,7 +66,13 @@ def _rss_mb(pid: int) -> float:
 
 
 def _fds(pid: int) -> int:
-    return len(os.listdir(f"/proc/{pid}/fd"))
+    """Open descriptors, the fewest of five looks 20 ms apart: a file open for one write
+    (the mission store's temp file, a rotated log being compressed) is not kept open."""
+    counts = []
+    for _ in range(5):
+        counts.append(len(os.listdir(f"/proc/{pid}/fd")))
+        time.sleep(0.02)
+    return min(counts)
 
 
 def _dir_bytes(folder: Path) -> int:
@@ -80,14 +87,40 @@ def _spawn(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
                                 stdout=out, stderr=subprocess.STDOUT, env=env)
 
 
-def _upload(gcs_port: int) -> None:
+def _rover_pose(runs: Path) -> tuple[float, float, float]:
+    """The rover's pose (ENU x, y, heading) in the daemon's newest run-log row; the
+    origin facing east before there is one."""
+    live = sorted(runs.glob("run-*.csv")) if runs.exists() else []
+    if live:
+        with live[-1].open("rb") as f:
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - 4096))
+            for line in reversed(f.read().decode("ascii", "replace").splitlines()[1:]):
+                fields = line.split(",")
+                try:
+                    return float(fields[2]), float(fields[3]), float(fields[4])
+                except (IndexError, ValueError):
+                    continue
+    return 0.0, 0.0, 0.0
+
+
+def _square(pose: tuple[float, float, float]) -> list[tuple[float, float]]:
+    """A closed square from the rover's pose: ahead, left, back, home (ENU)."""
+    x, y, theta = pose
+    hx, hy = math.cos(theta) * SIDE_M, math.sin(theta) * SIDE_M
+    nx, ny = -hy, hx
+    return [(x + hx, y + hy), (x + hx + nx, y + hy + ny), (x + nx, y + ny), (x, y)]
+
+
+def _upload(gcs_port: int, runs: Path) -> None:
     os.environ.setdefault("MAVLINK20", "1")
     from neurotrack.service.mission.client import UploadTransfer, run_transfer
     from neurotrack.service.mission.protocol import MissionItem
     from pymavlink import mavutil
 
+    square = _square(_rover_pose(runs))
     items = [MissionItem(seq=i, frame=MAV_FRAME_LOCAL_NED, command=MAV_CMD_NAV_WAYPOINT,
-                         x=north, y=east) for i, (east, north) in enumerate(SQUARE)]
+                         x=north, y=east) for i, (east, north) in enumerate(square)]
     conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs_port}", source_system=255,
                                       source_component=190)
     try:
@@ -123,7 +156,7 @@ def soak(args: argparse.Namespace, tmp: Path) -> tuple[list[Sample], dict[str, f
     sim = None
     try:
         _wait_for(lambda: "event=ready" in daemon_log.read_text(), daemon, 60.0)
-        _upload(gcs)
+        _upload(gcs, state / "runs")
         sim_s = args.sim_hours * 3600.0
         sim = _spawn(["sim", "--mavlink", f"udpout:127.0.0.1:{link}", "--speedup",
                       f"{args.speedup:g}", "--duration", f"{sim_s:g}"], tmp / "sim.log")
@@ -164,7 +197,7 @@ def _sample(args: argparse.Namespace, daemon: subprocess.Popen[bytes],
         if at_rest and len(states) != rest_line:  # done, or stopped for a reason: again
             rest_line = len(states)
             ends.append(states[-1].split("reason=", 1)[-1])
-            _upload(gcs)
+            _upload(gcs, state / "runs")
             uploads += 1
         max_runs = max(max_runs, _dir_bytes(state / "runs"))
         elapsed = time.monotonic() - began
@@ -193,7 +226,7 @@ def _sample(args: argparse.Namespace, daemon: subprocess.Popen[bytes],
 def report(args: argparse.Namespace, samples: list[Sample], extra: dict[str, float]) -> int:
     print(f"soak: {args.sim_hours:g} h simulated at {args.speedup:g}x, run logs rotated at "
           f"{args.run_log_max_mb:g} MB and kept under {args.keep_mb:g} MB")
-    print("| real s | sim s | RSS MB | open fds | runs/ MB | missions done |")
+    print("| real s | sim s (nominal) | RSS MB | open fds | runs/ MB | missions done |")
     print("|---|---|---|---|---|---|")
     for s in samples:
         print(f"| {s.real_s:.0f} | {s.sim_s:.0f} | {s.rss_mb:.1f} | {s.fds} | "
@@ -213,6 +246,9 @@ def report(args: argparse.Namespace, samples: list[Sample], extra: dict[str, flo
     print(f"RSS: {samples[0].rss_mb:.1f} MB at start, {warm.rss_mb:.1f} MB after the first "
           f"mission, {samples[-1].rss_mb:.1f} MB at the end: growth {growth:+.2f} MB "
           f"(limit {RSS_GROWTH_LIMIT_MB:g})")
+    later = next((s for s in samples if s.sim_s >= 600.0), samples[-1])
+    print(f"RSS growth after the first 10 simulated minutes: "
+          f"{samples[-1].rss_mb - later.rss_mb:+.2f} MB")
     print(f"open fds after the first mission: {min(fds)}..{max(fds)} (at start-up "
           f"{samples[0].fds})")
     print(f"runs/: at most {extra['max_runs_bytes'] / 2**20:.2f} MB of a "
