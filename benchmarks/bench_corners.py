@@ -8,9 +8,10 @@ Flies the 20 m square at 0.8 m/s on ArduPilot's real Rover SITL with the daemon
   miss, yaw-rate sign changes (over 0.1 rad/s), the largest true yaw rate against
   the turn (the counter-steer) and cross-track RMS;
 * from the daemon's run log, over the three corners: the largest |yaw rate| the path
-  asked for (ref_w), the largest the daemon commanded (w_cmd), the largest the rover
-  achieved (its heading's rate over 0.1 s), and the lateral error at the point closest
-  to each waypoint (negative: outside the turn).
+  asked for (ref_w, on the arcs), and on those arcs (the ticks within 5 % of it) the
+  mean |yaw rate| the daemon commanded (w_cmd) and the mean the rover achieved (its
+  heading's rate over 0.1 s); and the largest lateral error at the points closest to
+  the waypoints (negative: outside the turn).
 
 ``commanded / asked`` well above 1 with ``achieved`` flat means the vehicle could not
 turn as tightly as the path (its turning radius); a lateral error at the apex with
@@ -87,10 +88,14 @@ def corner_view(rows: list[dict[str, str]]) -> dict[str, float]:
         k = min(range(len(rows)), key=lambda i: math.hypot(float(rows[i]["pose_x"]) - wx,
                                                            float(rows[i]["pose_y"]) - wy))
         apex.append(float(rows[k]["e_l"]))
+    # On the arcs: the ticks where the path asks for (nearly) its largest yaw rate.
+    asked = [abs(float(r["ref_w"])) for r in rows]
+    top = max(asked)
+    arc = [i for i, a in enumerate(asked) if a >= 0.95 * top]
     return {
-        "asked": max(abs(float(r["ref_w"])) for r in rows),
-        "commanded": max(abs(float(r["w_cmd"])) for r in rows),
-        "achieved": max(abs(a) for a in achieved),
+        "asked": top,
+        "commanded": sum(abs(float(rows[i]["w_cmd"])) for i in arc) / len(arc),
+        "achieved": sum(abs(achieved[i]) for i in arc) / len(arc),
         "apex_e_l": max(apex, key=abs),
     }
 

@@ -11,7 +11,8 @@ The pass-through corner replaces the vertex V by three vertices: A on the
 incoming leg, D before V; V', pushed out from V along the corner's bisector by
 ``e``; B on the outgoing leg, D after V. V' gets the ordinary fillet of radius R
 (turning by d + 2 g, where g is the swerve angle), and ``e`` is exactly the
-distance from V' to that fillet's midpoint, so the midpoint lies on V. A and B
+distance from V' to that fillet's midpoint less ``PASS_INSIDE_M``, so the
+midpoint lies that little inside V. A and B
 get fillets of the *gentle* radius R2 (turning g the other way): the
 counter-steer, at yaw rate v / R2. Every fillet is clothoid-arc-clothoid, so
 heading and curvature stay continuous. D is the shortest distance for which the
@@ -41,6 +42,11 @@ from neurotrack.path_geometry import (
 )
 
 PASS_MAX_DEFLECTION_RAD = math.radians(120.0)
+#: The turn's midpoint is aimed this far inside the waypoint [m]: on ArduPilot's SITL
+#: both models run 0.02-0.07 m outside their path at a corner's apex (the tracker's
+#: error in a steady turn; docs/ARDUPILOT.md, "Corners"), and the swerve shrinks by as
+#: much. Well within the 0.05 m the path is asked to pass its waypoints by.
+PASS_INSIDE_M = 0.03
 _COLLINEAR_RAD = 1e-9
 _TABLE = np.linspace(0.0, MAX_DEFLECTION_RAD, 681)  # 0.25 deg steps
 
@@ -79,11 +85,11 @@ def unit_tangent(deflection_rad: float) -> float:
 def _swerve(mag: float, dist: float, radius: float) -> tuple[float, float]:
     """(e, g): V' offset [m] and swerve angle [rad] for A at ``dist`` before V."""
     along, lateral = math.sin(0.5 * mag), math.cos(0.5 * mag)
-    e = radius * unit_apex(mag)
+    e = max(radius * unit_apex(mag) - PASS_INSIDE_M, 0.0)
     g = 0.0
     for _ in range(8):  # contraction: e changes little with g
         g = math.atan2(e * lateral, dist + e * along)
-        e = radius * unit_apex(mag + 2.0 * g)
+        e = max(radius * unit_apex(mag + 2.0 * g) - PASS_INSIDE_M, 0.0)
     return e, g
 
 

@@ -132,7 +132,7 @@ class PathConfig:
     max_yaw_rate_rad_s: float = _opt(0.8, gt=0.0, le=10.0, unit="rad/s")
     turn_radius_m: float | None = _opt(1.3, gt=0.0, le=100.0, unit="m")  # None: tightest
     # > 0: corners pass through their waypoints by swerving out at this yaw rate; 0: round
-    swerve_yaw_rate_rad_s: float = _opt(0.05, ge=0.0, le=1.0, unit="rad/s")
+    swerve_yaw_rate_rad_s: float = _opt(0.04, ge=0.0, le=1.0, unit="rad/s")
     # A skid vehicle's corner radius (limits.steering, or as detected); None: turn_radius_m
     skid_turn_radius_m: float | None = _opt(1.0, gt=0.0, le=100.0, unit="m")
     start_tau_s: float = _opt(0.5, ge=0.0, le=10.0, unit="s")  # the paper's start-up ramp

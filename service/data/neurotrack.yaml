@@ -128,7 +128,7 @@ path:
   skid_turn_radius_m: 1.0        # the corner radius for a skid (limits.steering, or as
                                  # detected): it turns in place, so its corners can be
                                  # tighter and stray less; null: turn_radius_m
-  swerve_yaw_rate_rad_s: 0.05    # > 0: a corner passes through its waypoint: the path
+  swerve_yaw_rate_rad_s: 0.04    # > 0: a corner passes through its waypoint: the path
                                  # swerves out a little before and after the turn, at
                                  # this yaw rate at most. 0: the corner is rounded inside
                                  # the waypoint (a 90° corner misses it by ~0.44 x radius)
