@@ -63,7 +63,7 @@ from tests.ardupilot.flights import (  # noqa: E402 - after the path set-up
 )
 from tests.ardupilot.judge import RunMetrics  # noqa: E402
 from tests.ardupilot.missions import MISSIONS, Mission  # noqa: E402
-from tests.ardupilot.procs import ArduPilotDist, find_ardupilot  # noqa: E402
+from tests.ardupilot.procs import DROP, ArduPilotDist, find_ardupilot  # noqa: E402
 
 STOCK_CRUISE_MPS = 0.8
 STOCK_MAX_SPEED_MPS = 1.0
@@ -176,6 +176,18 @@ def scoreboard(model: str, cruise_mps: float, kinds: Sequence[tuple[str, Flight 
     return "\n".join(fmt_row.format(*r) for r in [header, *body])
 
 
+def kind_edits(kind: str) -> dict[str, object]:
+    """The stock config's controller section turned into ``kind`` with its default gains:
+    the type set, the stock gains another kind does not have dropped."""
+    from neurotrack.controllers import tracker_gains
+
+    stock = yaml.safe_load((ROOT / "deploy" / "neurotrack.yaml").read_text())["controller"]
+    valid = set(tracker_gains(kind))
+    edits: dict[str, object] = {"controller.type": kind}
+    edits.update({f"controller.{g}": DROP for g in stock if g != "type" and g not in valid})
+    return edits
+
+
 def run_scoreboard(dist: ArduPilotDist, tmp: Path, args: argparse.Namespace,
                    mission: Mission, sets: dict[str, object]) -> None:
     kinds = [k for k in args.kinds.split(",") if k]
@@ -184,12 +196,18 @@ def run_scoreboard(dist: ArduPilotDist, tmp: Path, args: argparse.Namespace,
             flown: list[tuple[str, Flight | None]] = []
             flights: list[Flight] = []
             for kind in kinds if args.only in (None, "neurotrack") else []:
-                edits = {**_edits(cruise_mps, sets), "controller.type": kind}
+                edits = {**_edits(cruise_mps, sets), **kind_edits(kind)}
                 began = time.monotonic()
-                flight = fly_daemon(dist, tmp / f"nt-{kind}-{model}-{cruise_mps:g}",
-                                    model=model, speedup=args.speedup, mission=mission,
-                                    cruise_mps=cruise_mps, edits=edits,
-                                    auto_engage=args.engage == "auto")
+                try:
+                    flight = fly_daemon(dist, tmp / f"nt-{kind}-{model}-{cruise_mps:g}",
+                                        model=model, speedup=args.speedup, mission=mission,
+                                        cruise_mps=cruise_mps, edits=edits,
+                                        auto_engage=args.engage == "auto")
+                except (AssertionError, OSError, TimeoutError) as exc:  # one cell, not the run
+                    print(f"  {kind} {model} {cruise_mps:g} m/s: no flight: "
+                          f"{str(exc)[:400]}", flush=True)
+                    flown.append((kind, None))
+                    continue
                 flight.wall_s = time.monotonic() - began
                 flight.label = kind
                 flown.append((kind, flight))

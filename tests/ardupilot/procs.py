@@ -215,11 +215,20 @@ class ArduRover:
         kill_group(self.proc, term_s=2.0)
 
 
+class _Drop:
+    def __repr__(self) -> str:
+        return "DROP"
+
+
+DROP = _Drop()  # an edit's value that removes the key (another tracker's gains)
+
+
 def stock_config_with(edits: Mapping[str, object]) -> str:
     """deploy/neurotrack.yaml with ``edits`` (dotted keys) applied line by line.
 
-    Each edited key's line is rewritten in place (its comment kept); the result is
-    checked to differ from the stock file in exactly the edited keys.
+    Each edited key's line is rewritten in place (its comment kept), or removed if
+    its value is :data:`DROP`; the result is checked to differ from the stock file
+    in exactly the edited keys.
     """
     text = STOCK_CONFIG.read_text()
     lines = text.splitlines(keepends=True)
@@ -233,6 +242,10 @@ def stock_config_with(edits: Mapping[str, object]) -> str:
         m = re.match(r"^(\s+)([a-z_0-9]+):(\s*)([^#\n]*?)(\s*#.*)?\n?$", line)
         if m and section is not None and f"{section}.{m.group(2)}" in edits:
             key = f"{section}.{m.group(2)}"
+            done.add(key)
+            if edits[key] is DROP:
+                lines[i] = ""
+                continue
             value = yaml.safe_dump(edits[key], default_flow_style=True).strip()
             value = value.removesuffix("\n...").strip()
             comment = m.group(5) or ""
@@ -246,7 +259,10 @@ def stock_config_with(edits: Mapping[str, object]) -> str:
     edited = yaml.safe_load(out)
     for key, value in edits.items():
         sec, name = key.split(".")
-        stock[sec][name] = value
+        if value is DROP:
+            del stock[sec][name]
+        else:
+            stock[sec][name] = value
     if stock != edited:
         raise AssertionError("the edited config differs from the stock one beyond the edits")
     return out
