@@ -244,6 +244,21 @@ def probe_stream_rates(peer: Peer) -> Rows:
     return rows
 
 
+def probe_heartbeat_rate(peer: Peer) -> Rows:
+    """HEARTBEAT at its default rate, then asked for 10 Hz with SET_MESSAGE_INTERVAL: how
+    soon a companion can see an arming (the daemon engages on the armed heartbeat)."""
+    obs = peer.obs
+    peer.wait_ready()
+    rows: Rows = [("HEARTBEAT by default: rate", f"{_rate_hz(obs, 'HEARTBEAT', 5.0):.1f} Hz")]
+    wall = time.monotonic()
+    obs.set_message_interval(mavlink2.MAVLINK_MSG_ID_HEARTBEAT, 10.0)
+    obs.wait_sim_s(1.0)
+    acks = _acks(obs, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, wall)
+    rows.append(("HEARTBEAT asked for 10 Hz: ACK, rate received",
+                 f"{acks} {_rate_hz(obs, 'HEARTBEAT', 5.0):.1f} Hz"))
+    return rows
+
+
 def probe_guided(peer: Peer) -> Rows:
     """Setpoints: ignored outside GUIDED, turn sign, the timeout, the mask rules, frames."""
     obs = peer.obs
@@ -430,7 +445,7 @@ PROBES: dict[str, Callable[[Peer], Rows]] = {
     "boot": probe_boot, "streams": probe_default_streams, "rates": probe_stream_rates,
     "guided": probe_guided, "turn": probe_turn_in_place, "params": probe_params,
     "mission": probe_mission, "routing": probe_routing, "reboot": probe_reboot,
-    "geodesy": probe_geodesy,
+    "geodesy": probe_geodesy, "heartbeat": probe_heartbeat_rate,
 }
 SIM_ARGS = {"geodesy": ("--start=1000,1000,0",)}
 MODEL_DEPENDENT = {"turn", "params"}
