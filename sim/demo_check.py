@@ -38,7 +38,8 @@ class WaypointPass:
     """How close the true path came to one waypoint.
 
     Attributes:
-        index: 1-based waypoint number.
+        index: the waypoint's mission item number (its seq, as ground stations and the
+            daemon's "reached item N" count; the demo's mission has no home item).
         x, y: the waypoint (ENU) [m].
         miss_m: smallest distance between the true path and the waypoint [m].
         t_s: simulated time of that closest approach [s].
@@ -103,7 +104,7 @@ def waypoint_passes(
     t, px, py = truth.col("t"), truth.col("x"), truth.col("y")
     result = []
     start = 0
-    for i, (x, y) in enumerate(waypoints_xy, start=1):
+    for i, (x, y) in enumerate(waypoints_xy):
         seg_x, seg_y = px[start:], py[start:]
         if len(seg_x) >= 2:
             dist = _segment_distances(seg_x, seg_y, x, y)
@@ -164,7 +165,7 @@ def judge(
     final_distance = math.hypot(float(truth.col("x")[-1]) - lx, float(truth.col("y")[-1]) - ly)
     final_speed = abs(float(truth.col("v")[-1]))
     failures = [
-        f"waypoint {p.index} ({p.x:g}, {p.y:g}) missed by {p.miss_m:.2f} m "
+        f"item {p.index} ({p.x:g}, {p.y:g}) missed by {p.miss_m:.2f} m "
         f"(tolerance {WAYPOINT_TOLERANCE_M} m)"
         for p in passes if not p.ok
     ]
@@ -193,7 +194,7 @@ def format_table(verdict: Verdict) -> str:
     for name, value, unit in verdict.metrics:
         shown = "n/a" if not math.isfinite(value) else f"{value:10.3f}".rstrip("0").rstrip(".")
         lines.append(f"{name:<{width}}  {shown:>10}  {unit}")
-    lines += ["", f"{'waypoint':<10}{'x [m]':>8}{'y [m]':>8}{'miss [m]':>10}  ok"]
+    lines += ["", f"{'item':<10}{'x [m]':>8}{'y [m]':>8}{'miss [m]':>10}  ok"]
     for p in verdict.passes:
         lines.append(
             f"{p.index:<10}{p.x:>8.2f}{p.y:>8.2f}{p.miss_m:>10.3f}  {'yes' if p.ok else 'NO'}"

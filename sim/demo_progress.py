@@ -171,13 +171,17 @@ def _fmt(value: float | None, spec: str, unit: str = "") -> str:
 
 
 def status_line(telemetry: Telemetry, elapsed_s: float, waypoints: int) -> str:
-    """One line: bar, percent, waypoint, state, cross-track error, loop rate, wall time."""
+    """One line: bar, percent, current item, state, cross-track error, loop rate, wall time.
+
+    The item is NT_WP, the mission seq as the daemon and ground stations count it, out
+    of the last one's (the demo's mission has no home item: seqs 0 .. waypoints - 1).
+    """
     progress = telemetry.get("NT_PROG")
     wp = telemetry.get("NT_WP")
     percent = "  -%" if progress is None else f"{100.0 * min(max(progress, 0.0), 1.0):3.0f}%"
-    wp_text = "-" if wp is None else str(round(wp) + 1)
+    wp_text = "-" if wp is None else str(round(wp))
     return (
-        f"{progress_bar(progress)} {percent}  wp {wp_text}/{waypoints}  "
+        f"{progress_bar(progress)} {percent}  item {wp_text}/{max(waypoints - 1, 0)}  "
         f"{telemetry.state_name:<8}  xtrack {_fmt(telemetry.get('NT_XTRACK'), '5.2f', ' m')}  "
         f"loop {_fmt(telemetry.get('NT_RATE'), '4.0f', ' Hz')}  {elapsed_s:5.1f} s"
     )

@@ -61,5 +61,7 @@ def test_a_mission_that_reverses_on_itself_is_refused_naming_the_waypoint(
     assert status == 1, err
     assert "MAV_MISSION_INVALID" in err
     assert "path cannot be built" in err
-    assert "item 1" in err or "waypoint 1" in err  # the CLI may name it by file line too
+    # the corner at item 1 (10, 0), by its seq as ground stations count, and its line
+    assert "at item 1 (line 3)" in err, err
+    assert "at waypoint" not in err, err  # (the path index the core would say)
     assert wide_turns.store.path.read_bytes() == on_disk

@@ -50,6 +50,7 @@ def test_waypoints_are_checked_in_order_so_a_crossing_path_cannot_pass_a_late_on
     assert [p.miss_m for p in passes[:2]] == [pytest.approx(0.0), pytest.approx(0.0)]
     assert passes[2].miss_m == pytest.approx(math.hypot(1.0, 4.0))
     assert not passes[2].ok
+    assert [p.index for p in passes] == [0, 1, 2]  # mission seqs, as the daemon says them
 
 
 def test_a_rover_that_stops_short_of_the_last_waypoint_fails(tmp_path: Path) -> None:
@@ -118,6 +119,7 @@ def test_status_line_shows_progress_waypoint_and_state() -> None:
     assert progress_bar(0.5, width=24) in line
     assert " 50%" in line
     assert "tracking" in line
+    assert "item 2/7" in line  # NT_WP is the seq; 8 waypoints are items 0..7
     assert "0.12 m" in line
     assert progress_bar(None) == "[" + "-" * 24 + "]"
     assert progress_bar(7.0, width=4) == "[####]"
