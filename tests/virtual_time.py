@@ -13,10 +13,16 @@ So ``asyncio.sleep``, ``asyncio.timeout`` and every clock built on ``loop.time()
 on an idle and on a loaded machine: other processes delay the loop in real time, not
 in CPU time. Work in the loop still costs time, so a CPU-heavy call made inside a
 control tick (a path built in the tick instead of a worker thread) still makes the
-next tick late, as on the rover. Limits: a *blocking* wait inside a callback
-(``time.sleep``, a blocking read) costs no virtual time, and work in other threads
-costs none either: while a worker thread runs, the loop keeps jumping from timer to
-timer (ticks go on; that is what a worker thread is for).
+next tick late, as on the rover.
+
+Work in other threads: while a job handed to ``run_in_executor`` (``asyncio.to_thread``)
+runs, idle waits are not skipped; the loop waits in real time and counts it
+``cpu_scale`` times over, as if the job's time were its own CPU time (ticks go on
+meanwhile; that is what a worker thread is for). Skipping instead let loop time race
+ahead while a job ran: 0.1 real s of a job was 16 s of loop time, so a path build that
+a loaded machine delayed ran a test past its loop-time bound. Limits: a *blocking* wait
+inside a callback (``time.sleep``, a blocking read) costs no virtual time, and work in
+threads the loop is not told of (``Executor.submit``) is still skipped over.
 
 Tests that wait for an outcome under this loop bound the wait in loop time (the
 claim) and also in real seconds (:func:`wait_until`), so that a hung test still ends.
@@ -41,10 +47,17 @@ class _IdleSkippingSelector(selectors.DefaultSelector):
     def __init__(self) -> None:
         super().__init__()
         self.skip: Callable[[float], None] = lambda _s: None
+        self.threads_busy: Callable[[], bool] = lambda: False
+        self.scale = 1.0
 
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
         ready = super().select(0)
         if ready or timeout == 0:
+            return ready
+        if self.threads_busy():  # wait in real time, counted as the loop's own CPU time
+            began = time.monotonic()
+            ready = super().select(None if timeout is None else timeout / self.scale)
+            self.skip((time.monotonic() - began) * self.scale)
             return ready
         if timeout is None:  # no timer at all: only I/O or another thread can wake us
             return super().select(None)
@@ -64,12 +77,26 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         selector = _IdleSkippingSelector()
         super().__init__(selector)
         selector.skip = self._skip
+        selector.threads_busy = lambda: self._jobs_running > 0
+        selector.scale = cpu_scale
         self.cpu_scale = cpu_scale
         self.skipped_s = 0.0
+        self._jobs_running = 0
         self._cpu0_s = time.thread_time()
 
     def _skip(self, seconds: float) -> None:
         self.skipped_s += seconds
+
+    def run_in_executor(  # type: ignore[override]  # (typeshed's TypeVarTuple form)
+            self, executor: Any, func: Callable[..., T], *args: Any) -> asyncio.Future[T]:
+        """As asyncio's, and idle waits are not skipped until the job is done."""
+        future = super().run_in_executor(executor, func, *args)
+        self._jobs_running += 1
+        future.add_done_callback(self._job_done)
+        return future
+
+    def _job_done(self, _future: asyncio.Future[Any]) -> None:
+        self._jobs_running -= 1
 
     def time(self) -> float:
         """Virtual seconds since the loop was made."""
