@@ -7,12 +7,15 @@ on SERIAL2 with no second link: MAVProxy there, ``--target-component 191``, list
 daemon's parameters, sets one (validated, applied, stored in the daemon's state
 directory) and has a bad one refused with the old value kept. This is the
 ``param show`` / ``param set`` of tests/sitl/test_mavproxy_interop.py, through the
-real ArduPilot's router instead of the daemon's own ground-station endpoint.
+real ArduPilot's router instead of the daemon's own ground-station endpoint; then
+``neurotrack status`` on that port shows the daemon's state and its reason.
 """
 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -23,7 +26,7 @@ from neurotrack.service.parameters import ParamTable
 from ..sitl.test_mavproxy_interop import MAVPROXY, MavproxySession
 from .conftest import SPEEDUP
 from .flights import daemon_rig
-from .procs import ArduPilotDist
+from .procs import ROOT, ArduPilotDist
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -64,3 +67,13 @@ def test_mavproxy_on_the_autopilot_shows_and_sets_the_daemons_parameters(
             session.close()
         assert _saved(rig.daemon.state_dir) == {"path.cruise_speed_mps": 0.6}
         assert "event=param_set name=PATH_CRUISE value=0.6" in rig.daemon.log_text()
+        # neurotrack status on the same autopilot port hears the daemon the same way.
+        done = subprocess.run([sys.executable, "-m", "neurotrack", "status", "--json",
+                               "--to", rig.rover.url(2), "--timeout-s", "30"], cwd=ROOT,
+                              capture_output=True, text=True, timeout=60, check=False)
+        assert done.returncode == 0, done.stderr
+        status = json.loads(done.stdout)
+        assert status["state"] == "idle"
+        assert status["reason"]  # why it is idle, asked for and answered through ArduPilot
+        assert status["mode"] is not None
+        assert status["vehicle_stale"] is False
