@@ -66,12 +66,13 @@ def _rss_mb(pid: int) -> float:
 
 
 def _fds(pid: int) -> int:
-    """Open descriptors, the fewest of five looks 20 ms apart: a file open for one write
-    (the mission store's temp file, a rotated log being compressed) is not kept open."""
+    """Open descriptors, the fewest of five looks 0.25 s apart: a file open for one job
+    (the mission store's temp file, a rotated log and its .gz while it is compressed)
+    is not one kept open."""
     counts = []
     for _ in range(5):
         counts.append(len(os.listdir(f"/proc/{pid}/fd")))
-        time.sleep(0.02)
+        time.sleep(0.25)
     return min(counts)
 
 

@@ -181,24 +181,36 @@ class RunLog:
 def tidy_runs(runs_dir: Path, live: Path, budget_bytes: int) -> None:
     """Compress every closed run log, then delete the oldest until they fit ``budget_bytes``.
 
-    ``live`` (the file being written) is never touched. Errors are logged, not raised:
-    this runs in a worker thread, and a failure to tidy must not stop the daemon.
+    Room is made first: while a closed log is compressed, it and its compressed copy
+    (never larger than the log) are both on disk, so the oldest compressed logs are
+    deleted beforehand until that peak fits the budget too; the folder never grows
+    past it, also in the moment of compression. ``live`` (the file being written) is
+    never touched. Errors are logged, not raised: this runs in a worker thread, and a
+    failure to tidy must not stop the daemon.
     """
     try:
-        for path in sorted(runs_dir.glob("run-*.csv")):
-            if path != live:
-                _compress(path)
-        closed = sorted((p for p in runs_dir.glob("run-*.csv*") if p != live),
-                        key=lambda p: (p.stat().st_mtime, p.name))
-        total = sum(p.stat().st_size for p in closed)
-        for path in closed:
-            if total <= budget_bytes:
-                break
-            total -= path.stat().st_size
-            path.unlink()
-            _log.info("event=run_log_deleted path=%s", path)
+        pending = [p for p in sorted(runs_dir.glob("run-*.csv")) if p != live]
+        if pending:
+            sizes = [p.stat().st_size for p in pending]
+            _prune(runs_dir, budget_bytes - sum(sizes) - max(sizes), "run-*.csv.gz")
+        for path in pending:
+            _compress(path)
+        _prune(runs_dir, budget_bytes, "run-*.csv*", live)
     except OSError as exc:
         _log.error("event=run_log_tidy_failed folder=%s error=%r", runs_dir, str(exc))
+
+
+def _prune(runs_dir: Path, budget_bytes: int, pattern: str, live: Path | None = None) -> None:
+    """Delete the oldest files matching ``pattern`` (never ``live``) until they fit."""
+    closed = sorted((p for p in runs_dir.glob(pattern) if p != live),
+                    key=lambda p: (p.stat().st_mtime, p.name))
+    total = sum(p.stat().st_size for p in closed)
+    for path in closed:
+        if total <= budget_bytes:
+            break
+        total -= path.stat().st_size
+        path.unlink()
+        _log.info("event=run_log_deleted path=%s", path)
 
 
 def _compress(path: Path) -> None:

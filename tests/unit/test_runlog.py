@@ -146,3 +146,23 @@ def test_tidying_never_touches_the_live_file(tmp_path: Path) -> None:
 def test_max_must_be_below_keep() -> None:
     with pytest.raises(ValueError, match="max_bytes"):
         RunLog(Path("/nonexistent"), max_bytes=10, keep_bytes=10)
+
+
+def test_room_is_made_before_compressing_so_the_folder_never_passes_its_budget(
+        tmp_path: Path) -> None:
+    # While a closed log is compressed, it and its .gz are both on disk: the oldest
+    # compressed logs go first, so that peak fits the budget as well.
+    for n in range(10):
+        old = tmp_path / f"run-2025010{n}T000000Z.csv.gz"
+        old.write_bytes(os.urandom(9_000))
+        os.utime(old, (1_000_000 + n, 1_000_000 + n))
+    closed = tmp_path / "run-20250201T000000Z.csv"
+    closed.write_text(",".join(COLUMNS) + "\n" + ("0,idle" + ",0" * 17 + "\n") * 500)
+    size = closed.stat().st_size
+    live = tmp_path / "run-20250202T000000Z.csv"
+    live.write_text("")
+    tidy_runs(tmp_path, live, budget_bytes=100_000)
+    survivors = sorted(tmp_path.glob("run-202501*.csv.gz"))
+    assert sum(p.stat().st_size for p in survivors) + 2 * size <= 100_000
+    assert survivors[-1].name == "run-20250109T000000Z.csv.gz"  # the newest stay
+    assert (tmp_path / "run-20250201T000000Z.csv.gz").exists()
