@@ -181,15 +181,24 @@ def parse_file(text: str, fmt: str, source: str = "<text>") -> WaypointFile:
     if fmt not in parsers:
         raise WaypointFileError(source, None, f"unknown format {fmt!r} (one of {READ_FORMATS})")
     items, lines = parsers[fmt](text, source)
-    _validate(items, lines, source)
+    _validate(items, lines, source, own_keys=fmt in ("yaml", "csv"))
     return WaypointFile(tuple(items), tuple(lines), source)
 
 
-def _validate(items: Sequence[MissionItem], lines: Sequence[Where], source: str) -> None:
+# The server's words for a NAV_WAYPOINT param -> the YAML/CSV key the user wrote
+_KEY_OF_PARAM = {"hold time (param1)": "hold_s", "acceptance radius (param2)": "accept_radius_m"}
+
+
+def _validate(items: Sequence[MissionItem], lines: Sequence[Where], source: str,
+              own_keys: bool = False) -> None:
+    """The server's checks, in the file's terms (``own_keys``: YAML/CSV keys, not params)."""
     for item, line in zip(items, lines, strict=True):
         problem = check_item(item)
         if problem is not None:  # the line says where; "item N" would count the added home
             reason = problem.reason.removeprefix(f"item {item.seq}: ")
+            if own_keys:
+                for words, key in _KEY_OF_PARAM.items():
+                    reason = reason.replace(words, key)
             raise WaypointFileError(source, line or None, reason)
     if not any(it.is_waypoint for it in items):
         raise WaypointFileError(source, None, "empty mission: no waypoint to drive")

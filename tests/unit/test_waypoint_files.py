@@ -14,6 +14,7 @@ from neurotrack.service.mission.files import (
     WaypointFileError,
     detect_format,
     format_items,
+    parse_file,
     parse_text,
     read_waypoint_file,
 )
@@ -283,3 +284,17 @@ def test_a_plan_that_is_not_one_is_refused_with_a_reason(text: str, message: str
 
 def test_plan_files_are_found_by_their_extension() -> None:
     assert detect_format(Path("mission.plan")) == "plan"
+
+
+@pytest.mark.parametrize(("fmt", "text", "message"), [
+    ("yaml", "frame: local\nwaypoints:\n  - {x: 0, y: 0}\n  - {x: 5, y: 0, hold_s: -1}\n",
+     r"^m.yaml:4: hold_s -1 s must be >= 0$"),
+    ("csv", "x,y,accept_radius_m\n0,0,0\n5,0,-2\n",
+     r"^m.csv:3: accept_radius_m -2 m must be >= 0$"),
+    ("wpl", "QGC WPL 110\n0\t0\t1\t16\t-1\t0\t0\t0\t0\t5\t0\t1\n",
+     r"^m.wpl:2: hold time \(param1\) -1 s must be >= 0$"),
+])
+def test_a_bad_hold_or_radius_is_named_as_the_file_spells_it(fmt: str, text: str,
+                                                             message: str) -> None:
+    with pytest.raises(WaypointFileError, match=message):
+        parse_file(text, fmt, f"m.{fmt}")
