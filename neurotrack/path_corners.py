@@ -27,6 +27,7 @@ neighbouring corners' own needs); otherwise it keeps the plain fillet, which
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -68,18 +69,26 @@ def _tangent(deflection_rad: float) -> float:
     return 0.0 if deflection_rad < _COLLINEAR_RAD else corner_tangent(deflection_rad)
 
 
-_APEX = np.array([_apex(float(d)) for d in _TABLE])
-_TANGENT = np.array([_tangent(float(d)) for d in _TABLE])
+_APEX: list[float] = [_apex(float(d)) for d in _TABLE]
+_TANGENT: list[float] = [_tangent(float(d)) for d in _TABLE]
+_STEP = float(_TABLE[1])
+
+
+def _lookup(table: list[float], deflection_rad: float) -> float:
+    """Linear interpolation in a table over ``_TABLE`` (clamped; scalar, no numpy)."""
+    x = min(abs(deflection_rad), MAX_DEFLECTION_RAD) / _STEP
+    i = min(int(x), len(table) - 2)
+    return table[i] + (x - i) * (table[i + 1] - table[i])
 
 
 def unit_apex(deflection_rad: float) -> float:
     """How far a unit-radius fillet passes from its vertex [m] (at |deflection|)."""
-    return float(np.interp(abs(deflection_rad), _TABLE, _APEX))
+    return _lookup(_APEX, deflection_rad)
 
 
 def unit_tangent(deflection_rad: float) -> float:
     """Vertex to where a unit-radius fillet starts [m] (``corner_tangent``, tabled)."""
-    return float(np.interp(abs(deflection_rad), _TABLE, _TANGENT))
+    return _lookup(_TANGENT, deflection_rad)
 
 
 def _swerve(mag: float, dist: float, radius: float) -> tuple[float, float]:
@@ -93,6 +102,7 @@ def _swerve(mag: float, dist: float, radius: float) -> tuple[float, float]:
     return e, g
 
 
+@functools.lru_cache(maxsize=1024)  # a mission's corners often repeat (a survey's turns)
 def pass_through_plan(mag: float, radius: float, gentle_radius: float,
                       room: float) -> tuple[float, float, float] | None:
     """(D, e, g) of a pass-through corner turning by ``mag`` [rad], A no further than
@@ -110,7 +120,7 @@ def pass_through_plan(mag: float, radius: float, gentle_radius: float,
     lo, hi = 0.0, room
     if slack(hi)[0] < 0.0:  # even with A as far out as it may go, the fillets overlap
         return None
-    for _ in range(40):
+    for _ in range(20):  # to room / 1e6
         mid = 0.5 * (lo + hi)
         if slack(mid)[0] >= 0.0:
             hi = mid
