@@ -8,16 +8,9 @@ from typing import Any
 from neurotrack.service.mavlink.ftp import ERR_UNKNOWN_COMMAND, NAK_RATE_HZ, OP_NAK, FtpRefuser
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from tests.recording_link import RecordingLink
+
 OPEN_FILE_RO = 4
-
-
-class RecordingLink:
-    def __init__(self) -> None:
-        self.mav = mavlink2.MAVLink(self, 1, 191)
-        self.messages: list[Any] = []
-
-    def send(self, msg: Any) -> None:
-        self.messages.append(mavlink2.MAVLink(None).parse_buffer(msg.pack(self.mav))[0])
 
 
 def _request(seq: int, opcode: int = OPEN_FILE_RO, target: int = 191) -> Any:

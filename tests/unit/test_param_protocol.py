@@ -22,24 +22,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from neurotrack.geometry import Pose
 from neurotrack.link.clock import FakeClock
+from tests.recording_link import RecordingLink
 
 DT = 0.02
-
-
-class RecordingLink:
-    def __init__(self) -> None:
-        self.mav = mavlink2.MAVLink(self, 1, 191)
-        self.messages: list[Any] = []
-
-    def send(self, msg: Any) -> None:
-        self.messages.append(mavlink2.MAVLink(None).parse_buffer(msg.pack(self.mav))[0])
-
-    def values(self) -> dict[str, float]:
-        return {m.param_id: m.param_value for m in self.messages
-                if m.get_type() == "PARAM_VALUE"}
-
-    def texts(self) -> list[str]:
-        return [m.text for m in self.messages if m.get_type() == "STATUSTEXT"]
 
 
 def _from_gcs(msg: Any) -> Any:
