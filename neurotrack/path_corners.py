@@ -21,8 +21,13 @@ bisection; ``e`` and g are a fixed point of D).
 
 A corner gets the pass-through shape only if it turns by at most
 ``PASS_MAX_DEFLECTION_RAD`` and both its legs have room for it (with the
-neighbouring corners' own needs); otherwise it keeps the plain fillet, which
-:func:`neurotrack.path_geometry.fit_corners` shrinks on short legs as always.
+neighbouring corners' own needs). A leg too short for the gentle radius asked for
+(a 10 m leg at 0.8 m/s and 0.04 rad/s: R2 = 20 m needs about 6 m of each leg) gets
+one ``SHORT_LEG_SWERVE_FACTOR`` times tighter, a counter-steer at up to that many
+times the rate asked: a waypoint passed with a small counter-steer rather than
+missed by 0.44 R (0.57 m at the car's 1.3 m). Otherwise the corner keeps the plain
+fillet, which :func:`neurotrack.path_geometry.fit_corners` shrinks on short legs as
+always.
 """
 
 from __future__ import annotations
@@ -48,6 +53,9 @@ PASS_MAX_DEFLECTION_RAD = math.radians(120.0)
 #: error in a steady turn; docs/ARDUPILOT.md, "Corners"), and the swerve shrinks by as
 #: much. Well within the 0.05 m the path is asked to pass its waypoints by.
 PASS_INSIDE_M = 0.03
+#: A corner whose legs are too short for the gentle radius asked for may use one this
+#: many times tighter (its counter-steer at this many times the swerve rate).
+SHORT_LEG_SWERVE_FACTOR = 2.0
 _COLLINEAR_RAD = 1e-9
 _TABLE = np.linspace(0.0, MAX_DEFLECTION_RAD, 681)  # 0.25 deg steps
 
@@ -150,19 +158,22 @@ def pass_through_corners(
         deflection[i] = wrap_angle(float(headings[i] - headings[i - 1]))
     plain_use = radius_m * np.array([unit_tangent(float(d)) for d in deflection])
     plans: dict[int, tuple[float, float, float]] = {}
+    gentle: dict[int, float] = {}  # the gentle radius each planned corner got
     for i in candidates:
         if not 1 <= i <= n - 2:
             continue
         # Each corner may use at most half of each of its legs.
         room = 0.5 * float(min(lengths[i - 1], lengths[i]))
-        plan = pass_through_plan(abs(float(deflection[i])), radius_m, gentle_radius_m, room)
-        if plan is not None:
-            plans[i] = plan
+        for r2 in (gentle_radius_m, gentle_radius_m / SHORT_LEG_SWERVE_FACTOR):
+            plan = pass_through_plan(abs(float(deflection[i])), radius_m, r2, room)
+            if plan is not None:
+                plans[i], gentle[i] = plan, r2
+                break
 
     def use(i: int) -> float:
         if i in plans:
             dist, _, g = plans[i]
-            return dist + gentle_radius_m * unit_tangent(g)
+            return dist + gentle[i] * unit_tangent(g)
         return float(plain_use[i]) if 1 <= i <= n - 2 else 0.0
 
     changed = True
@@ -193,6 +204,6 @@ def pass_through_corners(
         rows.extend([v - dist * u1, v + e * out, v + dist * u2])
         new_names.extend([f"the swerve before {names[i]}", names[i],
                           f"the swerve after {names[i]}"])
-        radius.extend([gentle_radius_m, radius_m, gentle_radius_m])
+        radius.extend([gentle[i], radius_m, gentle[i]])
         index.append(len(rows) - 2)
     return np.array(rows), new_names, index, np.array(radius)

@@ -111,6 +111,19 @@ def test_away_from_the_corners_the_path_is_on_the_legs() -> None:
     assert max(_polyline_distance(trace["x"][i], trace["y"][i], SQUARE) for i in far) <= 1e-3
 
 
+def test_a_corner_on_a_leg_too_short_for_the_swerve_still_passes_its_waypoint() -> None:
+    """The ArduPilot tier's ell: 30 m north, 10 m east, a car's 1.3 m corner at 0.8 m/s.
+    The 0.04 rad/s swerve (R2 = 20 m) needs more than half of the 10 m leg: the corner
+    gets one twice as tight, not the rounded fillet that misses by 0.57 m."""
+    car = PathLimits(**{**_fields(STOCK), "turn_radius_m": 1.3, "swerve_yaw_rate_rad_s": 0.04})
+    ell = [(0.0, 0.0), (0.0, 30.0), (10.0, 30.0)]
+    trace = _trace(WaypointPath.build(ell, car))
+    assert _closest(trace, ell[1]) <= 0.05
+    # The turn is to the right (negative): the left yaw is the swerve, at most twice its rate.
+    assert 0.04 < float(np.max(trace["w"])) <= 2 * 0.04 + 1e-4
+    assert float(np.max(np.abs(np.diff(trace["k"])))) <= 0.01
+
+
 def test_a_corner_without_room_keeps_the_rounded_fillet_and_stays_smooth() -> None:
     zigzag = [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (4.0, 2.0), (4.0, 4.0)]
     path = WaypointPath.build(zigzag, STOCK)
