@@ -70,13 +70,21 @@ def test_stock_config_passes_each_corner_of_the_square_within_0_1_m_counter_stee
     assert metrics.yaw_rate_sign_changes <= len(SQUARE.waypoints_enu) - 1, _explain(flight)
 
 
-@pytest.mark.parametrize("model", MODELS)
+@pytest.fixture(scope="module", params=MODELS)
+def stock_square_east(request: pytest.FixtureRequest, ardupilot: ArduPilotDist,
+                      tmp_path_factory: pytest.TempPathFactory) -> Flight:
+    """The square whose first leg is east (the rover faces north), stock config, flown
+    once per model for the two tests below that judge it."""
+    model = str(request.param)
+    return fly_daemon(ardupilot, tmp_path_factory.mktemp(f"square-east-{model}"), model=model,
+                      speedup=SPEEDUP, mission=SQUARE_EAST, cruise_mps=STOCK_CRUISE_MPS)
+
+
 def test_stock_config_flies_a_square_whose_first_leg_is_not_ahead(
-        ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
+        stock_square_east: Flight) -> None:
     """Acceptance says "any first-leg direction": here the first leg is east, the
     rover faces north."""
-    flight = fly_daemon(ardupilot, tmp_path, model=model, speedup=SPEEDUP,
-                        mission=SQUARE_EAST, cruise_mps=STOCK_CRUISE_MPS)
+    flight = stock_square_east
     metrics = flight.metrics()
     assert flight.finished, _explain(flight)
     assert metrics is not None
@@ -115,7 +123,9 @@ def test_a_lat_lon_waypoint_300_m_away_is_reached_where_ardupilots_frame_puts_it
         _explain(flight))
 
 
-@pytest.mark.parametrize("model", [
+# The daemon's flight is the stock square the tests above judge (the same fixture
+# instance, per model: indirect parametrisation of a module fixture), so only AUTO flies.
+@pytest.mark.parametrize("stock_square", [
     "rover",
     pytest.param("rover-skid", marks=pytest.mark.xfail(
         strict=True, raises=AssertionError,
@@ -123,12 +133,11 @@ def test_a_lat_lon_waypoint_300_m_away_is_reached_where_ardupilots_frame_puts_it
                "swerve out up to ~0.3 x the radius; on the skid that costs the whole-run RMS "
                "(0.112 m against AUTO's 0.156 m, ratio 0.72; with path.swerve_yaw_rate_rad_s: "
                "0 it was 0.21 but the waypoints were missed by 0.25 m; docs/ARDUPILOT.md)")),
-])
+], indirect=True)
 def test_stock_config_cross_track_on_the_square_is_at_most_half_of_auto_s(
-        ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
-    ours = fly_daemon(ardupilot, tmp_path / "daemon", model=model, speedup=SPEEDUP,
-                      mission=SQUARE, cruise_mps=STOCK_CRUISE_MPS)
-    theirs = fly_auto(ardupilot, tmp_path / "auto", model=model, speedup=SPEEDUP,
+        ardupilot: ArduPilotDist, tmp_path: Path, stock_square: Flight) -> None:
+    ours = stock_square
+    theirs = fly_auto(ardupilot, tmp_path / "auto", model=ours.model, speedup=SPEEDUP,
                       mission=SQUARE, cruise_mps=STOCK_CRUISE_MPS)
     ours_m, theirs_m = ours.metrics(), theirs.metrics()
     assert theirs.finished, "ArduPilot's AUTO did not finish"
@@ -146,12 +155,10 @@ def test_stock_config_cross_track_on_the_square_is_at_most_half_of_auto_s(
                           "with the pass-through corners (96ad581) cross-track RMS is 0.27 m "
                           "against AUTO's 0.51 m on the car (0.53) and 0.12 m against 0.15 m "
                           "on the skid (0.75); docs/ARDUPILOT.md, 'The start'")
-@pytest.mark.parametrize("model", MODELS)
 def test_stock_config_cross_track_is_at_most_half_of_auto_s_with_the_first_leg_not_ahead(
-        ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
-    ours = fly_daemon(ardupilot, tmp_path / "daemon", model=model, speedup=SPEEDUP,
-                      mission=SQUARE_EAST, cruise_mps=STOCK_CRUISE_MPS)
-    theirs = fly_auto(ardupilot, tmp_path / "auto", model=model, speedup=SPEEDUP,
+        ardupilot: ArduPilotDist, tmp_path: Path, stock_square_east: Flight) -> None:
+    ours = stock_square_east
+    theirs = fly_auto(ardupilot, tmp_path / "auto", model=ours.model, speedup=SPEEDUP,
                       mission=SQUARE_EAST, cruise_mps=STOCK_CRUISE_MPS)
     ours_m, theirs_m = ours.metrics(), theirs.metrics()
     assert theirs.finished, "ArduPilot's AUTO did not finish"
