@@ -20,6 +20,7 @@ from neurotrack.service.mission.progress import mission_fingerprint
 
 from neurotrack.geometry import Pose
 from tests.contract.test_daemon_memory import Harness, _config, _mission, _run, running
+from tests.small_missions import SMALL_MISSION_EDITS
 
 pytestmark = pytest.mark.contract
 
@@ -42,7 +43,7 @@ async def _toggle_guided(h: Harness) -> None:
 
 def _restarted(tmp_path: Path, on_start: str, name: str,
                progress_waypoint: int | None = None) -> tuple[object, str]:
-    config = _config(tmp_path, name, **{"mission.on_start": on_start})
+    config = _config(tmp_path, name, **{"mission.on_start": on_start, **SMALL_MISSION_EDITS})
     mission = _mission(LEGS)
     from neurotrack.service.mission.store import MissionStore
 

@@ -25,7 +25,9 @@ def test_plot_of_a_mission_file_prints_the_path_and_draws_it(tmp_path: Path) -> 
     assert proc.returncode == 0, proc.stderr
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     lines = proc.stdout.splitlines()
-    assert "5 waypoints from (0.00, 0.00)" in lines[0]
+    # Item 0 is the rover's start (home): reached, not driven to (the preview says so).
+    assert "4 waypoints from (0.00, 0.00)" in lines[0]
+    assert "item 0 under the rover at the start: reached, not driven to" in lines[1]
     assert lines[-1] == f"wrote {out}"
 
 

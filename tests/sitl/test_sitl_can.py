@@ -34,6 +34,7 @@ from neurotrack.geometry import Command, Pose
 from neurotrack.link.canframe import CanLayout
 from neurotrack.link.clock import FakeClock, ScaledClock
 from neurotrack.link.e2e import frame_crc
+from tests.small_missions import SMALL_MISSION_EDITS
 
 pytestmark = pytest.mark.sitl
 
@@ -410,6 +411,7 @@ async def can_sitl(
         "link.gcs_url": None,
         "loop.speedup": SPEEDUP,
         "storage.state_dir": str(tmp_path / "state"),
+        **SMALL_MISSION_EDITS,
     }
     config = load_config(None, overrides)
     plant = make_plant(faults)

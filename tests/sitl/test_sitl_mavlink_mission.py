@@ -15,6 +15,8 @@ import pytest
 from neurotrack.service.config import load_config
 from neurotrack.service.mission.client import UploadTransfer, run_transfer
 
+from tests.small_missions import SMALL_MISSION_CONFIG
+
 from .conftest import Sitl, TruthRow, closest_approach_m, local_items, read_runlog, read_truth
 
 pytestmark = pytest.mark.sitl
@@ -45,7 +47,7 @@ def _commands_within_limits(truth: list[TruthRow]) -> None:
 
 def test_an_uploaded_four_waypoint_mission_is_driven_to_the_end_within_half_a_metre(
         sitl: Sitl) -> None:
-    sitl.start_daemon("--auto-engage")
+    sitl.start_daemon("--auto-engage", config=SMALL_MISSION_CONFIG)
     sitl.start_sim(duration_s=45.0)
     sitl.wait_for(lambda: "event=ready" in sitl.daemon_text(), "daemon ready", proc=sitl.daemon)
     _upload(sitl, MISSION)

@@ -18,6 +18,8 @@ import pytest
 from neurotrack.service.mission.client import UploadTransfer, run_transfer
 from neurotrack.service.mission.protocol import MissionItem
 
+from tests.small_missions import SMALL_MISSION_CONFIG
+
 from .conftest import Sitl
 
 pytestmark = pytest.mark.sitl
@@ -60,7 +62,7 @@ def _listen_for(conn: Any, seconds: float) -> list[tuple[float, Any]]:
 def test_a_ground_station_sees_the_current_item_and_each_waypoint_reached(sitl: Sitl) -> None:
     from pymavlink import mavutil
 
-    sitl.start_daemon("--auto-engage")
+    sitl.start_daemon("--auto-engage", config=SMALL_MISSION_CONFIG)
     sitl.start_sim(duration_s=60.0)
     sitl.wait_for(lambda: "event=ready" in sitl.daemon_text(), "daemon ready", proc=sitl.daemon)
     conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{sitl.gcs_port}", source_system=255,

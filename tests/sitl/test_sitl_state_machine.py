@@ -108,7 +108,11 @@ def _assert_no_jumps(truth: list[TruthRow], runlog: list[dict[str, str]], start_
     window = [d for d in decided if start_s - offset_s - MATCH_WINDOW_S <= d[0]
               <= end_s - offset_s + MATCH_WINDOW_S]
     assert window, f"no daemon tick between {start_s} and {end_s} s (offset {offset_s:.3f} s)"
-    got = {(r.v_cmd, r.w_cmd): r.t for r in reversed(truth) if start_s <= r.t <= end_s}
+    # Exact zeros are exempt from the match: a held rover's ticks are logged at 1 Hz
+    # (the run log at rest, issue 9 item 5), so the zero it got may have no logged tick
+    # within the match window; the tests assert the holding zeros themselves.
+    got = {(r.v_cmd, r.w_cmd): r.t for r in reversed(truth)
+           if start_s <= r.t <= end_s and (r.v_cmd, r.w_cmd) != (0.0, 0.0)}
     for (v, w), t in got.items():
         assert any(_same(d, v, w) for d in window), (
             f"the rover got ({v}, {w}) at t={t:.3f} s, which the daemon did not send then")
