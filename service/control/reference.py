@@ -34,10 +34,12 @@ from neurotrack.waypoints import PathLimits, WaypointOptions, WaypointPath
 
 _log = logging.getLogger(__name__)
 SKID_START_TURN_RADIUS_M = 0.1  # a skid rover's start-up turn: nearly a turn in place
-# A car's start-up turn: on ArduPilot's SITL car (square, first leg 90 deg right) an S of
-# 0.7 m gave 0.25 m cross-track RMS over the run, 0.85 m 0.27 m (a wider S strays
-# further than the car's steering lag costs on a tight one); docs/ARDUPILOT.md.
-CAR_START_TURN_RADIUS_M = 0.7
+# A car's start-up turn: on ArduPilot's SITL car (square, first leg 90 deg right; its
+# turning radius is about 0.9 m) with the stock k2 10 / k3 3, an S of 0.7 m oscillated
+# (43 yaw-rate reversals, a waypoint missed by 0.62 m), 1.3 m gave 0.45 m cross-track
+# RMS over the run, 1.0 m 0.34 m with 2 reversals and every waypoint within 0.04 m
+# (bench_ardupilot --mission square_east, 2026-12-24 23:59 UTC; docs/ARDUPILOT.md).
+CAR_START_TURN_RADIUS_M = 1.0
 START_OFFSET_M = 0.1  # a path built off the tick is used if the rover is this close to its start
 TAKEOVER_OFFSET_M = 2.0  # ... or this close for a takeover (moving on; the reference starts
 #                          at the rover's projection, not behind it)

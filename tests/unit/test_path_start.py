@@ -82,7 +82,7 @@ def test_servo_functions_tell_a_car_from_a_skid(functions: dict[str, float],
     assert steering_from_servo_functions(functions) == kind
 
 
-@pytest.mark.parametrize(("steering", "radius_m"), [(None, 0.7), ("car", 0.7), ("skid", 0.1)])
+@pytest.mark.parametrize(("steering", "radius_m"), [(None, 1.0), ("car", 1.0), ("skid", 0.1)])
 def test_the_daemon_s_start_up_turn_is_tight_only_for_a_rover_that_turns_in_place(
         steering: str | None, radius_m: float) -> None:
     from neurotrack.service.control.reference import MissionReference
@@ -123,7 +123,9 @@ def test_a_first_waypoint_under_the_rover_is_reached_not_driven_to() -> None:
 
     # Driven to, the 4 mm leg would be a turn on the spot (a car cannot; a skid spins).
     assert sharpest(home_loop) > 100.0
-    assert sharpest(gov.path) <= 1.0 / 0.7 + 1e-6  # a car's S onto the leg to (20, 0)
+    # A car's S onto the leg to (20, 0): at most the curvature of LIMITS' corners (0.7 m),
+    # its start turn being the wider CAR_START_TURN_RADIUS_M.
+    assert sharpest(gov.path) <= 1.0 / 0.7 + 1e-6
 
 
 def test_a_first_waypoint_further_than_its_radius_or_with_a_hold_is_driven_to() -> None:
