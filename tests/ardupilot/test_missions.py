@@ -152,9 +152,10 @@ def test_stock_config_cross_track_on_the_square_is_at_most_half_of_auto_s(
 @pytest.mark.xfail(strict=True, raises=AssertionError,
                    reason="issue 8 item 7: with the first leg 90 degrees off the rover's "
                           "heading the start now rejoins the leg (skid 0.30 -> 0.04 m), but "
-                          "with the pass-through corners (96ad581) cross-track RMS is 0.27 m "
-                          "against AUTO's 0.51 m on the car (0.53) and 0.12 m against 0.15 m "
-                          "on the skid (0.75); docs/ARDUPILOT.md, 'The start'")
+                          "with the pass-through corners (96ad581) cross-track RMS is 0.34 m "
+                          "against AUTO's 0.51 m on the car (0.67, its 1.0 m start S) and "
+                          "0.12 m against 0.15 m on the skid (0.75); docs/ARDUPILOT.md, "
+                          "'The start'")
 def test_stock_config_cross_track_is_at_most_half_of_auto_s_with_the_first_leg_not_ahead(
         ardupilot: ArduPilotDist, tmp_path: Path, stock_square_east: Flight) -> None:
     ours = stock_square_east
