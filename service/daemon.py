@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from neurotrack.geometry import STOP
+from neurotrack.link.ardupilot import INITIALISING
 from neurotrack.link.clock import Clock
 from neurotrack.waypoints import WaypointPath
 
@@ -90,7 +91,8 @@ SHUTDOWN_STOP_SETPOINTS = 5  # zero setpoints sent on the way out
 SHUTDOWN_STOP_PERIOD_S = 0.02  # real seconds between them
 CLOSE_TIMEOUT_S = 0.3  # real seconds allowed for closing links on the way out
 ENGAGE_TIMEOUT_S = 60.0  # real seconds one engage attempt may take
-REBOOT_GAP_S = 1.5  # clock seconds without a heartbeat (1 Hz) that can mean a reboot
+REBOOT_GAP_S = 1.5  # clock seconds without a heartbeat (10 Hz asked, 1 Hz after a reboot)
+#                     that can mean a reboot
 #: Uploads, clears and set-current to 1/191 while the daemon follows the autopilot.
 FOLLOWING = ("mission.source is autopilot: the daemon drives the autopilot's own mission; "
              "upload to the autopilot (1/1) and set its current item there")
@@ -494,7 +496,13 @@ class Daemon:
         reboots = self.transport.counters.extra.get("autopilot_reboots", 0)
         # A reboot: the vehicle's boot clock went back, or it went quiet for more than
         # a heartbeat and came back disarmed (a pilot's mode change keeps it armed).
-        rebooted = reboots != self._reboots_seen or (gap_s > REBOOT_GAP_S and not status.armed)
+        # ... or it reports INITIALISING again, having been up: with heartbeats at 10 Hz
+        # a quick reboot leaves no gap, and its boot clock is seen only in the next pose.
+        previous = self._vehicle
+        again = (status.mode_name == INITIALISING and previous is not None
+                 and previous.mode_name != INITIALISING)
+        rebooted = (reboots != self._reboots_seen or again
+                    or (gap_s > REBOOT_GAP_S and not status.armed))
         if rebooted:
             _log.warning("event=vehicle_rebooted silent_s=%.1f mode=%s armed=%d", gap_s,
                          status.mode_name, status.armed)

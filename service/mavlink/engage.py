@@ -12,10 +12,11 @@ start-up ends applies its INITIAL_MODE (MANUAL), overwriting it; a moment later
 the first reading of the RC mode switch can set a mode once more (seen on Rover
 SITL: INITIALISING, MANUAL 1.3 s after boot, a GUIDED set then overwritten by
 MANUAL 0.4 s later; docs/ARDUPILOT.md). So after INITIALISING was seen nothing is
-sent until the vehicle has reported the same mode in
-:data:`STARTUP_SETTLE_HEARTBEATS` heartbeats in a row (its start-up is over; it
-cannot be armed for tens of seconds anyway), and a switch out of GUIDED back to
-another mode before that is the start-up's, not a pilot's: the attempt goes on.
+sent until the vehicle has reported the same mode in every heartbeat for
+:data:`STARTUP_SETTLE_S` (its start-up is over; it cannot be armed for tens of
+seconds anyway; time, not a count, since the daemon asks for heartbeats at 10 Hz),
+and a switch out of GUIDED back to another mode before that is the start-up's, not
+a pilot's: the attempt goes on.
 Any switch out of GUIDED after that is the pilot's.
 
 :class:`EngagementWatch` sees every HEARTBEAT of one attempt (not only the ones
@@ -32,9 +33,11 @@ from neurotrack.link.ardupilot import INITIALISING
 
 from ..transports.base import TransportError, VehicleStatus
 
-#: After INITIALISING, the vehicle has come up once this many heartbeats in a row
-#: (about 3 s at ArduPilot's 1 Hz) report one mode.
-STARTUP_SETTLE_HEARTBEATS = 3
+#: After INITIALISING, the vehicle has come up once its heartbeats have reported one
+#: mode for this long [s] (three heartbeats in a row at ArduPilot's default 1 Hz).
+STARTUP_SETTLE_S = 2.0
+#: The latest heartbeats the transport keeps for an attempt begun just after start-up.
+STARTUP_SETTLE_HEARTBEATS = 40
 
 
 class EngageRefusedError(TransportError):
@@ -57,20 +60,20 @@ class EngagementWatch:
     the attempt starts first), then :meth:`next_step` before sending anything.
     """
 
-    __slots__ = ("_last_mode", "_same_mode", "refusal", "seen_guided", "starting")
+    __slots__ = ("_last_mode", "_mode_since_s", "refusal", "seen_guided", "starting")
 
     def __init__(self) -> None:
         self.seen_guided = False
         self.starting = False  # INITIALISING seen, and the mode has not settled since
         self.refusal: str | None = None
         self._last_mode: str | None = None
-        self._same_mode = 0  # heartbeats in a row in the current mode
+        self._mode_since_s = 0.0  # stamp of the first heartbeat in the current mode
 
     def observe(self, status: VehicleStatus) -> None:
         """Take one heartbeat's status into account (the first refusal sticks)."""
         if self.refusal is not None:
             return
-        self._count(status.mode_name)
+        self._count(status.mode_name, status.stamp_s)
         if status.mode_name == INITIALISING:
             self.starting = True
         elif status.armed and not status.guided:
@@ -82,7 +85,7 @@ class EngagementWatch:
             self.seen_guided = True
         elif self.starting:
             self.seen_guided = False  # the start-up overwrote it: not a pilot
-            if self._same_mode >= STARTUP_SETTLE_HEARTBEATS:
+            if status.stamp_s - self._mode_since_s >= STARTUP_SETTLE_S:
                 self.starting = False  # settled: from now on a switch is the pilot's
         elif self.seen_guided:
             self.refusal = (
@@ -99,8 +102,9 @@ class EngagementWatch:
         for status in recent[starts[-1]:] if starts else recent[-1:]:
             self.observe(status)
 
-    def _count(self, mode: str) -> None:
-        self._same_mode = self._same_mode + 1 if mode == self._last_mode else 1
+    def _count(self, mode: str, stamp_s: float) -> None:
+        if mode != self._last_mode:
+            self._mode_since_s = stamp_s
         self._last_mode = mode
 
     def next_step(self, status: VehicleStatus | None) -> EngageStep:

@@ -186,6 +186,11 @@ class MavlinkTransport(Transport):
             min_fraction=options.min_rate_fraction,
             rerequest_interval_s=options.rerequest_interval_s,
         )
+        # HEARTBEAT faster than ArduPilot's default 1 Hz (it grants 10 Hz): an arming, a
+        # pilot's mode switch or a reboot is seen within 0.1 s, not up to 1 s later.
+        self._beats = StreamRateMonitor((mavlink2.MAVLINK_MSG_ID_HEARTBEAT,),
+                                        rate_hz=HEARTBEAT_RATE_HZ,
+                                        rerequest_interval_s=options.rerequest_interval_s)
         self._texts = StatustextAssembler()
         self._heartbeat_seen = asyncio.Event()
         self._status_changed = asyncio.Event()
@@ -351,17 +356,24 @@ class MavlinkTransport(Transport):
             if connects != connects_seen:  # the wire came back (TCP, serial): ask again
                 connects_seen = connects
                 self._streams.force(now)
+                self._beats.force(now)
             for msg_id in self._streams.poll(now):
                 self._request_interval(msg_id)
+            for msg_id in self._beats.poll(now):
+                self._request_interval(msg_id, self._beats.rate_for(msg_id))
             self._maybe_request_origin(now)
             self._maybe_request_steering(now)
             for text in self._texts.poll(now):
                 self._put(LinkNotice(text.text, text.severity, now))
             await asyncio.sleep(0.05)
 
-    def _request_interval(self, msg_id: int) -> None:
-        interval_us = float(interval_us_for(self._streams.rate_for(msg_id)))
-        self.counters.bump("stream_requests")
+    def _request_interval(self, msg_id: int, rate_hz: float | None = None) -> None:
+        """SET_MESSAGE_INTERVAL for a pose stream (at its negotiated rung), or for
+        ``rate_hz`` (the heartbeat, not counted among the stream requests)."""
+        if rate_hz is None:
+            rate_hz = self._streams.rate_for(msg_id)
+            self.counters.bump("stream_requests")
+        interval_us = float(interval_us_for(rate_hz))
         now = self._clock()
         while self._interval_requests and now - self._interval_requests[0][1] > _ACK_WAIT_S:
             self._interval_requests.popleft()  # never answered: forget it
@@ -374,6 +386,9 @@ class MavlinkTransport(Transport):
         if not self._interval_requests:
             return
         msg_id, _ = self._interval_requests.popleft()
+        if msg_id == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
+            self._beats.on_result(msg_id, accepted)  # denied: 1 Hz heartbeats still work
+            return
         grant = self._streams.on_result(msg_id, accepted)
         if grant is not None:
             self._report_grant(grant)
@@ -463,7 +478,9 @@ class MavlinkTransport(Transport):
         ):
             self.counters.bump("heartbeat_gaps")
             self._streams.force(now)  # the autopilot came back: it may have rebooted
+            self._beats.force(now)
         self._last_heartbeat_s = now
+        self._beats.note(mavlink2.MAVLINK_MSG_ID_HEARTBEAT, now)
         mode = int(msg.custom_mode)
         self._status = VehicleStatus(
             guided=mode == GUIDED_MODE,
@@ -480,6 +497,7 @@ class MavlinkTransport(Transport):
         if not self._heartbeat_seen.is_set():
             self._heartbeat_seen.set()
             self._streams.force(now)
+            self._beats.force(now)
 
     def _note_boot_ms(self, boot_ms: int, now: float) -> None:
         """Notice a reboot: the autopilot's boot clock going back by more than 1 s (but
@@ -488,6 +506,7 @@ class MavlinkTransport(Transport):
         if last is not None and boot_ms + 1000 < last and not _wrapped(last, boot_ms):
             self.counters.bump("autopilot_reboots")
             self._streams.force(now)  # a rebooted ArduPilot streams at 1 Hz again
+            self._beats.force(now)
         self._last_boot_ms = boot_ms
 
     def _new_pose_stamp(self, boot_ms: int) -> bool:
@@ -596,6 +615,7 @@ class MavlinkTransport(Transport):
     }
 
 
+HEARTBEAT_RATE_HZ = 10.0  # asked of the autopilot (ArduPilot's default: 1 Hz)
 STEERING_REQUESTS = 5  # PARAM_REQUEST_READ rounds for the steering kind before giving up
 _BOOT_MS_WRAP = 1 << 32  # time_boot_ms is a uint32 of milliseconds (49.7 days)
 

@@ -487,3 +487,14 @@ async def test_time_boot_ms_wrapping_after_49_days_is_neither_a_reboot_nor_old(
         peer.conn.mav.local_position_ned_send(boot_ms, north, 0.0, 0.0, 0.0, 0.0, 0.0)
     assert await _poses_until(transport, 2.0) == [1.0, 2.0]
     assert transport.counters.extra.get("autopilot_reboots", 0) == 0
+
+
+async def test_heartbeats_are_asked_for_at_10_hz_so_an_arming_is_seen_within_a_tenth(
+        make: Make) -> None:
+    transport, peer = await make()
+    hb = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+    await wait_for(lambda: hb in peer.intervals_s, what="a HEARTBEAT interval request")
+    assert peer.intervals_s[hb] == pytest.approx(0.1)
+    assert transport.counters.extra.get("stream_requests", 0) == len(
+        [m for m in peer.received if m.get_type() == "COMMAND_LONG"
+         and m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL and int(m.param1) != hb])

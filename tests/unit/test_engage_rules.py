@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 from neurotrack.service.mavlink.engage import (
     EngagementWatch,
@@ -10,9 +12,12 @@ from neurotrack.service.mavlink.engage import (
 )
 from neurotrack.service.transports.base import VehicleStatus
 
+_CLOCK = itertools.count()  # ArduPilot's default heartbeat: one a second
 
-def status(mode: str, armed: bool) -> VehicleStatus:
-    return VehicleStatus(guided=mode == "GUIDED", armed=armed, mode_name=mode, stamp_s=0.0)
+
+def status(mode: str, armed: bool, stamp_s: float | None = None) -> VehicleStatus:
+    stamp = float(next(_CLOCK)) if stamp_s is None else stamp_s
+    return VehicleStatus(guided=mode == "GUIDED", armed=armed, mode_name=mode, stamp_s=stamp)
 
 
 def run(*statuses: VehicleStatus) -> EngagementWatch:
@@ -89,7 +94,7 @@ def test_the_start_up_s_own_switches_out_of_guided_are_not_a_takeover() -> None:
 
 
 def test_once_the_start_up_has_settled_a_switch_out_of_guided_is_the_pilot_s() -> None:
-    watch = run(status("INITIALISING", False), *[status("MANUAL", False)] * 3,
+    watch = run(status("INITIALISING", False), *[status("MANUAL", False) for _ in range(3)],
                 status("GUIDED", False), status("HOLD", False))
     with pytest.raises(EngageRefusedError, match="left GUIDED for HOLD"):
         watch.next_step(status("HOLD", False))
@@ -102,6 +107,21 @@ def test_an_attempt_begun_just_after_initialising_still_waits_for_the_mode_to_se
     watch.observe(status("MANUAL", False))
     watch.observe(status("MANUAL", False))  # the third in a row
     assert watch.next_step(status("MANUAL", False)) is EngageStep.SET_GUIDED
+
+
+def test_at_10_hz_heartbeats_the_start_up_settles_by_time_not_by_count() -> None:
+    """Three 10 Hz heartbeats in MANUAL (0.2 s) are not the end of the start-up: the RC
+    switch's reading overwrites a mode 0.4 s after it; 2 s of them are."""
+    t0 = 1000.0
+    watch = run(status("INITIALISING", False, t0), status("MANUAL", False, t0 + 0.1),
+                status("MANUAL", False, t0 + 0.2), status("MANUAL", False, t0 + 0.3))
+    assert watch.next_step(status("MANUAL", False, t0 + 0.3)) is EngageStep.WAIT
+    watch.observe(status("GUIDED", False, t0 + 0.4))  # accepted, then overwritten:
+    watch.observe(status("MANUAL", False, t0 + 0.8))  # the start-up's, not a pilot's
+    assert watch.refusal is None
+    for k in range(1, 21):
+        watch.observe(status("MANUAL", False, t0 + 0.8 + 0.1 * k))
+    assert watch.next_step(status("MANUAL", False, t0 + 2.8)) is EngageStep.SET_GUIDED
 
 
 def test_an_attempt_takes_no_account_of_the_pilot_s_earlier_switches() -> None:
