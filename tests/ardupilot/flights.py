@@ -29,6 +29,7 @@ from .wiretap import Wiretap
 FINISH_RADIUS_M = 1.5  # a waypoint counts as visited (for the finish wait) within this
 STILL_S = 3.0  # standing still this long after the last waypoint ends a run [sim s]
 STUCK_S = 60.0  # standing still this long short of the end: the run has failed [sim s]
+JUDGE_HEARTBEAT_HZ = 10.0  # the judge times arming on 10 Hz heartbeats (ArduPilot grants it)
 
 
 @dataclass
@@ -83,7 +84,7 @@ def daemon_rig(dist: ArduPilotDist, workdir: Path, *, model: str, speedup: float
     daemon's folder (its state: the stored mission), default ``workdir/daemon``.
     """
     rover = ArduRover(dist, workdir / "ardupilot", model=model, speedup=speedup)
-    observer = Observer(0, speedup=speedup)
+    observer = Observer(0, speedup=speedup, heartbeat_hz=JUDGE_HEARTBEAT_HZ)
     daemon: DaemonProcess | None = None
     tap: Wiretap | None = None
     try:

@@ -5,7 +5,9 @@ SIMSTATE (the simulator's true position and body rates), GLOBAL_POSITION_INT (th
 EKF's position and velocity), HEARTBEAT (mode, armed), STATUSTEXT (reassembled),
 COMMAND_ACK, PARAM_VALUE, GPS_GLOBAL_ORIGIN and HOME_POSITION. It asks for
 SIMSTATE and GLOBAL_POSITION_INT at ``rate_hz`` on its own link (rates are per
-link in ArduPilot, so this never changes what the daemon's link gets).
+link in ArduPilot, so this never changes what the daemon's link gets), and
+HEARTBEAT at ``heartbeat_hz`` when that is set (the flights' judge asks 10 Hz, so an
+arming is timed to 0.1 s, not to ArduPilot's default 1 Hz).
 
 Time: ``t_s`` is the latest ``time_boot_ms`` heard (GLOBAL_POSITION_INT, ATTITUDE,
 SYSTEM_TIME and others carry it; SIMSTATE has none and takes the latest). ``boot`` counts
@@ -134,6 +136,7 @@ class Observer:
     port: int
     speedup: float
     rate_hz: float = OBSERVER_RATE_HZ
+    heartbeat_hz: float | None = None  # None: ArduPilot's default (1 Hz)
     source: tuple[int, int] = (255, 190)  # our (sysid, compid): a ground station
     heartbeats: list[Heartbeat] = field(default_factory=list)
     texts: list[Text] = field(default_factory=list)
@@ -165,6 +168,9 @@ class Observer:
             mavlink2.MAVLINK_MSG_ID_SIMSTATE: self.rate_hz,
             mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.rate_hz,
         }
+        if self.heartbeat_hz is not None:
+            self.stream_ids[mavlink2.MAVLINK_MSG_ID_HEARTBEAT] = self.heartbeat_hz
+        self._checked_s: float | None = None  # boot clock of the last stream check
 
     # -- life cycle
 
@@ -200,14 +206,20 @@ class Observer:
         return False
 
     def _check_streams(self) -> None:
-        """On each heartbeat (1 Hz): ask again for any stream that ran below half its
-        rate since the last one (a request sent while the SITL was still starting is
-        lost; a reboot forgets them all)."""
+        """On a heartbeat, once a second of the boot clock: ask again for any stream
+        that ran below half its rate since the last check (a request sent while the
+        SITL was still starting is lost; a reboot forgets them all)."""
+        now, last = self.t_s, self._checked_s
+        if last is not None and 0.0 <= now - last < 1.0:
+            return
+        span_s = 1.0 if last is None or now < last else now - last
+        self._checked_s = now
         for msg_id, rate_hz in self.stream_ids.items():
             name = mavlink2.mavlink_map[msg_id].msgname
-            if self.counts[name] - self._counted.get(msg_id, 0) < 0.5 * rate_hz:
+            heard = len(self.heartbeats) if name == "HEARTBEAT" else self.counts[name]
+            if heard - self._counted.get(msg_id, 0) < 0.5 * rate_hz * span_s:
                 self.set_message_interval(msg_id, rate_hz)
-            self._counted[msg_id] = self.counts[name]
+            self._counted[msg_id] = heard
 
     def _run(self) -> None:
         while not self._stop.is_set():
