@@ -17,17 +17,20 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from neurotrack.service.config import load_config
 
 from .conftest import SPEEDUP
 from .flights import Flight, fly_auto, fly_daemon
-from .judge import waypoints_passed_in_order
+from .judge import max_abs_rate_of_change, waypoints_passed_in_order
 from .missions import LONG_LEG, OCTAGON, SQUARE, SQUARE_EAST
-from .procs import MODELS, ArduPilotDist
+from .procs import MODELS, STOCK_CONFIG, ArduPilotDist
 
 pytestmark = pytest.mark.timeout(900)
 
 STOCK_CRUISE_MPS = 0.8
 PASS_M = 0.3
+FIRST_MOTION_S = 1.0  # issue 13 item 2
+START_WINDOW_S = 5.0  # [sim s] from engage: cruise is reached in about 2 s
 CORNER_MISS_M = 0.10  # issue 13 item 3: AUTO's miss on the square or better
 
 
@@ -68,6 +71,25 @@ def test_stock_config_passes_each_corner_of_the_square_within_0_1_m_counter_stee
     assert flight.finished, _explain(flight)
     assert metrics.worst_waypoint_miss_m <= CORNER_MISS_M, _explain(flight)
     assert metrics.yaw_rate_sign_changes <= len(SQUARE.waypoints_enu) - 1, _explain(flight)
+
+
+def test_stock_config_first_motion_is_within_1_s_of_arming_with_no_step_in_speed(
+        stock_square: Flight) -> None:
+    """Issue 13 item 2: from the first 10 Hz heartbeat armed in GUIDED to 5 cm of true
+    motion within 1.0 s (AUTO: 1.1-1.2 s), and over the start (its first
+    ``START_WINDOW_S``) the true speed's change over any 0.25 s within the stock
+    limits.max_accel_mps2 (a step to cruise would be ~3 m/s^2)."""
+    flight = stock_square
+    metrics = flight.metrics()
+    assert metrics is not None, _explain(flight)
+    assert flight.engage_s is not None, _explain(flight)
+    assert metrics.engage_to_motion_s is not None, _explain(flight)
+    assert metrics.engage_to_motion_s <= FIRST_MOTION_S, _explain(flight)
+    engage = flight.engage_s
+    start = [v for v in flight.observer.speeds(flight.boot)
+             if engage <= v.t_s <= engage + START_WINDOW_S]
+    stock = load_config(STOCK_CONFIG)
+    assert max_abs_rate_of_change(start, 0.25) <= stock.limits.max_accel_mps2, _explain(flight)
 
 
 @pytest.fixture(scope="module", params=MODELS)
