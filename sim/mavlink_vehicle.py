@@ -378,8 +378,10 @@ class MavlinkVehicle:
     def _build_or_frozen(self, msg_id: int, now: float) -> Any:
         """The message for ``now``, or during a pose_freeze fault the pose message of the
         moment it froze, time_boot_ms and all (the rover moves on regardless)."""
-        if msg_id not in _POSE_MESSAGES or not self.plant.faults.pose_freeze(now):
+        if not self.plant.faults.pose_freeze(now):
             self._frozen.clear()
+            return self._build(msg_id, now)
+        if msg_id not in _POSE_MESSAGES:  # other messages go on (and keep the freeze)
             return self._build(msg_id, now)
         if msg_id not in self._frozen:
             self._frozen[msg_id] = self._build(msg_id, now)
