@@ -406,8 +406,10 @@ class MissionReference:
                 labels = ("the rover's position", *(f"item {seq}" for seq in named))
         limits = self.path_limits.for_steering(self.steering)
         if limits.start_turn_radius_m is None:
+            # A car's S is never tighter than CAR_START_TURN_RADIUS_M unless its corners
+            # are (the configured turn radius says what the car can drive).
             radius = (SKID_START_TURN_RADIUS_M if self.steering == "skid"
-                      else CAR_START_TURN_RADIUS_M)
+                      else min(CAR_START_TURN_RADIUS_M, limits.corner_radius_m))
             limits = dataclasses.replace(limits, start_turn_radius_m=radius)
         request = PathRequest(self._generation, ((pose.x, pose.y), *points), limits,
                               start_speed_mps, pose.theta, pose, first_wp, options, labels)

@@ -123,8 +123,8 @@ def test_a_first_waypoint_under_the_rover_is_reached_not_driven_to() -> None:
 
     # Driven to, the 4 mm leg would be a turn on the spot (a car cannot; a skid spins).
     assert sharpest(home_loop) > 100.0
-    # A car's S onto the leg to (20, 0): at most the curvature of LIMITS' corners (0.7 m),
-    # its start turn being the wider CAR_START_TURN_RADIUS_M.
+    # A car's S onto the leg to (20, 0): its start turn is CAR_START_TURN_RADIUS_M, or
+    # the corners' radius where that is tighter (LIMITS: 0.7 m).
     assert sharpest(gov.path) <= 1.0 / 0.7 + 1e-6
 
 
