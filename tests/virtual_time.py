@@ -18,9 +18,10 @@ next tick late, as on the rover.
 Work in other threads: while a job handed to ``run_in_executor`` (``asyncio.to_thread``)
 runs, idle waits are not skipped; the loop waits in real time and counts it
 ``cpu_scale`` times over, as if the job's time were its own CPU time (ticks go on
-meanwhile; that is what a worker thread is for). Skipping instead let loop time race
-ahead while a job ran: 0.1 real s of a job was 16 s of loop time, so a path build that
-a loaded machine delayed ran a test past its loop-time bound. Limits: a *blocking* wait
+meanwhile; that is what a worker thread is for), but never past the next timer.
+Skipping instead let loop time race ahead while a job ran: 0.1 real s of a job was
+16 s of loop time, so a path build that a loaded machine delayed ran a test past its
+loop-time bound. Limits: a *blocking* wait
 inside a callback (``time.sleep``, a blocking read) costs no virtual time, and work in
 threads the loop is not told of (``Executor.submit``) is still skipped over.
 
@@ -57,7 +58,11 @@ class _IdleSkippingSelector(selectors.DefaultSelector):
         if self.threads_busy():  # wait in real time, counted as the loop's own CPU time
             began = time.monotonic()
             ready = super().select(None if timeout is None else timeout / self.scale)
-            self.skip((time.monotonic() - began) * self.scale)
+            waited = (time.monotonic() - began) * self.scale
+            # Never past the next timer: getting the GIL back from the worker can take
+            # far longer than the wait on a loaded machine, and that, scaled, once
+            # jumped loop time past a pose timeout between two ticks.
+            self.skip(waited if timeout is None else min(waited, timeout))
             return ready
         if timeout is None:  # no timer at all: only I/O or another thread can wake us
             return super().select(None)
