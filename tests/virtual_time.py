@@ -32,6 +32,7 @@ claim) and also in real seconds (:func:`wait_until`), so that a hung test still 
 from __future__ import annotations
 
 import asyncio
+import gc
 import selectors
 import time
 from collections.abc import Callable, Coroutine
@@ -126,9 +127,20 @@ class LoopClock:
 
 
 def run_virtual(main: Callable[[], Coroutine[Any, Any, T]], cpu_scale: float = 1.0) -> T:
-    """Run ``main()`` to completion on a fresh :class:`VirtualTimeLoop`."""
-    with asyncio.Runner(loop_factory=lambda: VirtualTimeLoop(cpu_scale)) as runner:
-        return runner.run(main())
+    """Run ``main()`` to completion on a fresh :class:`VirtualTimeLoop`.
+
+    Every object that exists before the run is frozen out of the garbage collector
+    (``gc.freeze``) for its duration: a full collection of a long pytest session's heap
+    is the loop thread's CPU time (0.7 s for 3 M small objects here), which
+    ``cpu_scale`` magnifies into loop time, enough to make a pose stale between two
+    ticks. The run's own objects are collected as usual.
+    """
+    gc.freeze()
+    try:
+        with asyncio.Runner(loop_factory=lambda: VirtualTimeLoop(cpu_scale)) as runner:
+            return runner.run(main())
+    finally:
+        gc.unfreeze()
 
 
 async def wait_until(predicate: Callable[[], bool], virtual_s: float | None, what: str,
