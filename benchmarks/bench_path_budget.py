@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import itertools
 import socket
 import subprocess
@@ -39,13 +40,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from neurotrack.service.config import load_config
+from neurotrack.service.daemon import build_control
 from neurotrack.service.mission.model import Mission, MissionItem, build_mission
 from neurotrack.service.mission.pathcheck import path_problem
 
 from neurotrack.frames import xy_enu_to_ned
 from neurotrack.path_geometry import clean_points, fit_corners, lay_pieces
 from neurotrack.speed_profile import grid_size
-from neurotrack.waypoints import MAX_PATH_NODES, PathLimits, WaypointPath
+from neurotrack.waypoints import MAX_PATH_NODES, PathLimits, WaypointPath, path_nodes
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE_HZ = 50.0
@@ -95,21 +98,36 @@ def mission_of(points: list[tuple[float, float]]) -> Mission:
     return build_mission(items, origin=None, local_int_scale=None)
 
 
+def stock_limits() -> PathLimits:
+    """The path limits the daemon plans with from the stock config (a car's corners,
+    as when the steering kind is not known: pass-through corners with their swerves)."""
+    return build_control(load_config(None)).reference.path_limits
+
+
 def in_process_rows() -> list[str]:
     big = wide = square(SIDE_M, 2000)
-    default, wide_limits = PathLimits(), PathLimits(turn_radius_m=100.0)
-    rows = [f"| fine sampling (before) | 2000 x 14 km | {fine_nodes(big, default):,} nodes "
+    stock = stock_limits()
+    rounded = dataclasses.replace(stock, swerve_yaw_rate_rad_s=0.0)  # corners rounded inside
+    wide_limits = dataclasses.replace(rounded, turn_radius_m=100.0)
+    rows = [f"| fine sampling (before) | 2000 x 14 km | {fine_nodes(big, rounded):,} nodes "
             "| - | - |"]
-    for name, points, limits in (("check at upload", big, default),
-                                 ("refused: check", wide, wide_limits)):
+    # (name, points, limits, the outcome the row is there to show: None = just report)
+    checks: tuple[tuple[str, list[tuple[float, float]], PathLimits, bool | None], ...] = (
+        ("check at upload, stock corners", big, stock, None),
+        ("check at upload, rounded corners", big, rounded, True),
+        ("refused: check", wide, wide_limits, False))
+    for name, points, limits, accepted in checks:
         result, secs, peak = measured(lambda p=points, lim=limits: path_problem(
             mission_of(p), lim))
-        verdict = "accepted" if result is None else f"refused ({result[1][:48]}...)"
-        if (result is None) != (limits is default):  # the table is only worth its premise
-            expected = "accepted" if limits is default else "a refusal"
-            raise RuntimeError(f"{name}: expected {expected}, got {verdict}")
+        verdict = ("accepted" if result is None else f"refused ({result[1][:48]}...)")
+        if result is None:
+            verdict += f", {path_nodes([(0.0, 0.0), *points], limits):,} samples"
+        if accepted is not None and (result is None) != accepted:  # the row's premise
+            raise RuntimeError(f"{name}: expected {'acceptance' if accepted else 'a refusal'}"
+                               f", got {verdict}")
         rows.append(f"| {name} | {len(points)} items | {verdict} | {secs:.3f} s | {peak:.1f} MB |")
-    for name, points, limits in (("build", big, default), ("refused: build", wide, wide_limits)):
+    for name, points, limits in (("build, rounded corners", big, rounded),
+                                 ("refused: build", wide, wide_limits)):
         result, secs, peak = measured(lambda p=points, lim=limits: WaypointPath.build(p, lim))
         verdict = (f"refused ({str(result)[:48]}...)" if isinstance(result, ValueError)
                    else f"{len(result.waypoint_s)} waypoints, {result.length_m / 1e3:,.0f} km")
@@ -173,14 +191,24 @@ def _wait(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
     raise RuntimeError(f"timed out waiting for {what}")
 
 
-def daemon_rows(work: Path) -> list[str]:
+def _config_args(work: Path, config: str | None) -> list[str]:
+    if config is None:
+        return []
+    path = work / "neurotrack.yaml"
+    path.write_text(config)
+    return ["--config", str(path)]
+
+
+def daemon_rows(work: Path, label: str, config: str | None) -> list[str]:
+    work.mkdir()
     state, link, gcs = work / "state", _free_udp_port(), _free_udp_port()
     small, big = work / "small.waypoints", work / "big.waypoints"
     _write_waypoints(small, [(0.0, 0.0), (30.0, 0.0), (30.0, 30.0)])
     _write_waypoints(big, square(SIDE_M, 2000))
     daemon = _spawn(["run", "--link", f"udpin:127.0.0.1:{link}", "--gcs",
                      f"udpin:127.0.0.1:{gcs}", "--rate", f"{RATE_HZ:g}", "--state-dir",
-                     str(state), "--auto-engage", "--log-level", "warning"], work / "daemon.log")
+                     str(state), "--auto-engage", "--log-level", "warning",
+                     *_config_args(work, config)], work / "daemon.log")
     sim = _spawn(["sim", "--mavlink", f"udpout:127.0.0.1:{link}"], work / "sim.log")
     upload = [sys.executable, "-m", "neurotrack", "upload", "--to", f"udpout:127.0.0.1:{gcs}"]
     try:
@@ -210,7 +238,8 @@ def daemon_rows(work: Path) -> list[str]:
             print(f"gap {g * 1e3:.0f} ms at t = {a - times[0]:.2f} s", file=sys.stderr)
     outcome = (done.stdout or done.stderr).strip().splitlines()[-1][:90]
     return [
-        f"| upload (daemon) | 2000 items | exit {done.returncode}: {outcome} | {upload_s:.2f} s "
+        f"| upload (daemon, {label}) | 2000 items | exit {done.returncode}: {outcome} "
+        f"| {upload_s:.2f} s "
         f"| peak RSS +{max(0, hwm1 - max(rss0, hwm0)) / 1e3:.1f} MB |",
         f"| ticks during it | {len(times)} ticks, {len(times) / RATE_HZ:.1f} s at {RATE_HZ:g} Hz "
         f"| {missed} missed, longest gap {max(gaps) * 1e3:.1f} ms | - | - |",
@@ -225,7 +254,9 @@ def main() -> int:
     rows += in_process_rows()
     if not args.no_daemon:
         with tempfile.TemporaryDirectory() as tmp:
-            rows += daemon_rows(Path(tmp))
+            rows += daemon_rows(Path(tmp) / "stock", "stock corners", None)
+            rows += daemon_rows(Path(tmp) / "rounded", "rounded corners",
+                                "path:\n  swerve_yaw_rate_rad_s: 0.0\n")
     print(f"path budget: MAX_PATH_NODES = {MAX_PATH_NODES:,}")
     print("\n".join(rows))
     return 0
