@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 import pytest
-from neurotrack.service.mission.files import read_waypoint_file
+from neurotrack.service.mission.files import WaypointFileError, read_waypoint_file
 
 from .conftest import SPEEDUP
 from .flights import Rig, daemon_rig, mission_budget_s, wait_for_finish
@@ -86,7 +86,11 @@ def _wait_daemon_has(rig: Rig, folder: Path, mission: Mission, since: float) -> 
     """Real seconds from ``since`` until the daemon holds ``mission``'s waypoints."""
     deadline = since + 30.0
     while time.monotonic() < deadline:
-        if _same_points(_daemon_waypoints(rig, folder, rig.origin), mission.waypoints_enu):
+        try:
+            held = _daemon_waypoints(rig, folder, rig.origin)
+        except WaypointFileError:  # still the empty mission it had: not yet
+            held = []
+        if _same_points(held, mission.waypoints_enu):
             return time.monotonic() - since
         time.sleep(0.1)
     assert rig.daemon is not None
