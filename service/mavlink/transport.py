@@ -355,8 +355,7 @@ class MavlinkTransport(Transport):
             connects = self.link.counters["connects"]
             if connects != connects_seen:  # the wire came back (TCP, serial): ask again
                 connects_seen = connects
-                self._streams.force(now)
-                self._beats.force(now)
+                self._force_streams(now)
             for msg_id in self._streams.poll(now):
                 self._request_interval(msg_id)
             for msg_id in self._beats.poll(now):
@@ -366,6 +365,12 @@ class MavlinkTransport(Transport):
             for text in self._texts.poll(now):
                 self._put(LinkNotice(text.text, text.severity, now))
             await asyncio.sleep(0.05)
+
+    def _force_streams(self, now: float) -> None:
+        """Ask again for every stream, the pose streams and the heartbeat, at the next
+        poll (link regained, autopilot back or rebooted)."""
+        self._streams.force(now)
+        self._beats.force(now)
 
     def _request_interval(self, msg_id: int, rate_hz: float | None = None) -> None:
         """SET_MESSAGE_INTERVAL for a pose stream (at its negotiated rung), or for
@@ -477,8 +482,7 @@ class MavlinkTransport(Transport):
             now - self._last_heartbeat_s > self.options.heartbeat_timeout_s
         ):
             self.counters.bump("heartbeat_gaps")
-            self._streams.force(now)  # the autopilot came back: it may have rebooted
-            self._beats.force(now)
+            self._force_streams(now)  # the autopilot came back: it may have rebooted
         self._last_heartbeat_s = now
         self._beats.note(mavlink2.MAVLINK_MSG_ID_HEARTBEAT, now)
         mode = int(msg.custom_mode)
@@ -496,8 +500,7 @@ class MavlinkTransport(Transport):
         self._status_changed.set()
         if not self._heartbeat_seen.is_set():
             self._heartbeat_seen.set()
-            self._streams.force(now)
-            self._beats.force(now)
+            self._force_streams(now)
 
     def _note_boot_ms(self, boot_ms: int, now: float) -> None:
         """Notice a reboot: the autopilot's boot clock going back by more than 1 s (but
@@ -505,8 +508,7 @@ class MavlinkTransport(Transport):
         last = self._last_boot_ms
         if last is not None and boot_ms + 1000 < last and not _wrapped(last, boot_ms):
             self.counters.bump("autopilot_reboots")
-            self._streams.force(now)  # a rebooted ArduPilot streams at 1 Hz again
-            self._beats.force(now)
+            self._force_streams(now)  # a rebooted ArduPilot streams at 1 Hz again
         self._last_boot_ms = boot_ms
 
     def _new_pose_stamp(self, boot_ms: int) -> bool:
