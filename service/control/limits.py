@@ -60,6 +60,11 @@ class CommandLimiter:
         """The last command was zero (a stop has ended)."""
         return self._last == STOP
 
+    def rest(self) -> None:
+        """Take the vehicle to be at rest already: a stop begun now is over at once (the
+        autopilot stopped the rover itself while the loop did not run)."""
+        self._last = STOP
+
     def limit(self, state: State, wanted: Command | None, dt_s: float) -> Command:
         """The command for this tick; it becomes :attr:`last`.
 

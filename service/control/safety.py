@@ -13,9 +13,9 @@ Two plain classes (no asyncio, no I/O), each the owner of its own state:
      |  IDLE  |                                    | TRACKING |  tracking: takes over
      +--------+                                    +----------+  without a jump
        ^    ^                                        |      ^
-       |    |        stale or rejected pose,         |      |  fresh pose again
-       |    |        mission done, cross-track       |      |  (resume from rest,
-       |    |        abort, mission cleared          v      |  tracker reset), or
+       |    |        stale or rejected pose, a       |      |  fresh pose again
+       |    |        stalled loop, mission done,     |      |  (resume from rest,
+       |    |        cross-track abort, cleared      v      |  tracker reset), or
        |    |                                  +----------+ |  a new mission
        |    |   ramp to zero at the limits     | STOPPING | |
        |    |                                  +----------+ |
@@ -47,6 +47,15 @@ Why the limits are what they are:
   must not be locked out forever.
 * ``vehicle_timeout_s`` (default 3 s, the autopilot's own setpoint timeout): no
   vehicle status for that long means the link or the autopilot is gone.
+* A tick that runs more than ``pose_timeout_s`` after the one before is a stop of
+  its own (STALLED), even when fresh poses are waiting: the daemon itself did not
+  run (SIGSTOP, a starved or swapping machine), so the rover drove on the last
+  command blind and a pose queued during the gap says nothing about what it is
+  doing now. Without this the first tick after a 5 s freeze could find the backlog
+  already read, every pose fresh, and carry on at cruise against a rover that the
+  autopilot had stopped. A gap of ``vehicle_timeout_s`` or more starts the stop at
+  rest (:meth:`stall`); a shorter one ramps down from the last command, which the
+  autopilot was still obeying. Either way the rover resumes from rest.
 * ``abort_distance_m``: further than this from the path, tracking is not
   recovering but failing; stop and report rather than chase.
 
@@ -94,6 +103,7 @@ class StopReason(enum.Enum):
     """Why the rover is stopping or holding; ``resumable`` ones resume by themselves."""
 
     STALE_POSE = "pose stale or rejected"
+    STALLED = "control loop stalled"  # the daemon itself did not run (SIGSTOP, starved)
     MISSION_DONE = "mission complete"
     NOT_DRIVABLE = "mission not drivable"
     CROSS_TRACK = "cross-track error beyond abort distance"
@@ -104,14 +114,14 @@ class StopReason(enum.Enum):
     @property
     def resumable(self) -> bool:
         """True if the stop ends by itself when the cause goes away."""
-        return self is StopReason.STALE_POSE
+        return self in (StopReason.STALE_POSE, StopReason.STALLED)
 
     @property
     def severity(self) -> Severity:
         """How a stop for this reason is announced."""
         if self in (StopReason.MISSION_DONE, StopReason.MISSION_CLEARED, StopReason.SHUTDOWN):
             return Severity.NOTICE
-        return Severity.WARNING if self is StopReason.STALE_POSE else Severity.ERROR
+        return Severity.WARNING if self.resumable else Severity.ERROR
 
     @property
     def finishes_mission(self) -> bool:
@@ -371,6 +381,20 @@ class SafetyMonitor:
                 self._finished = (detail or reason.value, reason.severity)
             self._go(State.STOPPING, reason.value, now, detail=detail, severity=reason.severity)
 
+    def stall(self, gap_s: float, now: float) -> bool:
+        """The loop ran ``gap_s`` after its previous tick: stop if that was too long.
+
+        Returns:
+            True if the stop should start at rest: the gap reached vehicle_timeout_s,
+            so the autopilot's own setpoint timeout has stopped the rover already.
+        """
+        if gap_s <= self.params.pose_timeout_s or self.state not in (State.TRACKING,
+                                                                     State.STOPPING):
+            return False
+        self.stop(StopReason.STALLED, now,
+                  f"{StopReason.STALLED.value}: no tick for {gap_s:.2f} s")
+        return gap_s >= self.params.vehicle_timeout_s
+
     def mission_done(self, now: float) -> None:
         """The rover reached the last waypoint: stop there."""
         self.stop(StopReason.MISSION_DONE, now)
@@ -442,7 +466,8 @@ class SafetyMonitor:
             elif self.state is State.IDLE:
                 self.reason = reason  # a detail of IDLE, not worth an announcement
             return
-        resume = self.state is State.HOLDING and self.stop_reason is StopReason.STALE_POSE
+        resume = (self.state is State.HOLDING and self.stop_reason is not None
+                  and self.stop_reason.resumable)
         self.stop_reason = None
         self._go(State.TRACKING, "pose fresh again" if resume else "engaged with a mission",
                  now, resume=resume)

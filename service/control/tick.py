@@ -318,6 +318,8 @@ class ControlLoop:
         now, dt = timing.now_s, min(timing.dt_s, _MAX_DT_S)
         sample = self.poses.latest                                            # pose in
         stamp = None if sample is None else sample.stamp_s
+        if self.safety.stall(timing.dt_s, now):  # the daemon itself did not run (safety.py)
+            self.limiter.rest()
         self.safety.update(now, stamp, self.poses.rejection, self.limiter.at_rest)  # decision
         changes = self._follow(sample, now)
         ref = cross = wanted = None

@@ -90,12 +90,6 @@ def test_a_pilot_switch_mid_mission_stops_the_daemon_commanding_and_it_never_res
             "the rover is still moving")
 
 
-@pytest.mark.xfail(strict=False, raises=AssertionError, reason=(
-    "a real bug, not fixed: in 2 of 5 fresh-clone CI runs on 2026-12-24/25 the daemon's "
-    "first moving setpoint after SIGCONT was cruise (0.78 m/s), not a start from rest; "
-    "likely the receive task feeds the 5 s backlog of poses (fresh by arrival, time_boot_ms "
-    "advancing) before the first tick sees its own 5 s gap, so tracking goes on as if "
-    "never stopped. The fix: a tick gap over pose_timeout_s is a stop (closing note, stop 15)"))
 def test_a_daemon_frozen_for_5_s_is_stopped_by_ardupilot_and_resumes_within_its_limits(
         ardupilot: ArduPilotDist, tmp_path: Path) -> None:
     """SIGSTOP for 5 simulated seconds: ArduPilot's own 3 s timeout stops the rover;

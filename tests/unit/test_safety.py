@@ -396,3 +396,93 @@ def test_a_pose_that_stops_updating_holds_the_last_command_instead_of_chasing_it
     # output); from 80 ms on the last command is held, unchanged, until the stop.
     assert held[2].command != moving
     assert [r.command for r in held[3:]] == [held[2].command] * 11
+
+
+# ------------------------------------------------------------- a stalled loop
+
+
+def _tick_after(loop: ControlLoop, clock: FakeClock, sched: RateScheduler,
+                gap_s: float) -> list[Command]:
+    """The loop does not run for ``gap_s``; meanwhile status and poses keep arriving (the
+    receive task reads the backlog first), so at the next tick all of it is fresh."""
+    clock.advance(gap_s)
+    out = []
+    for _ in range(3):
+        loop.on_vehicle(VehicleStatus(True, True, "GUIDED", clock.now()))
+        loop.on_pose(PoseSample(Pose(0.0, 0.0, 0.0), clock.now()))
+        out.append(loop.tick(sched.on_wake(clock.now())).command)
+        clock.advance(DT)
+    return out
+
+
+def _moving_loop() -> tuple[ControlLoop, FakeClock, RateScheduler, ScriptedTracker]:
+    tracker = ScriptedTracker(Command(0.5, 0.2))
+    loop, clock = _loop(tracker), FakeClock(100.0)
+    sched = RateScheduler(50.0, clock.now())
+    for _ in range(60):
+        loop.on_vehicle(VehicleStatus(True, True, "GUIDED", clock.now()))
+        loop.on_pose(PoseSample(Pose(0.0, 0.0, 0.0), clock.now()))
+        loop.tick(sched.on_wake(clock.now()))
+        clock.advance(DT)
+    assert loop.limiter.last == Command(0.5, 0.2)
+    return loop, clock, sched, tracker
+
+
+def test_after_a_5_s_freeze_the_first_tick_stops_at_rest_though_every_pose_is_fresh() -> None:
+    # SIGSTOP for 5 s: the autopilot's own 3 s setpoint timeout stopped the rover, so the
+    # last command (0.5 m/s) is not what the rover is doing; carrying on from it would
+    # lurch a standing rover to cruise. The stop is over at once; the rover resumes
+    # from rest, the tracker restarted.
+    loop, clock, sched, tracker = _moving_loop()
+    resets = tracker.resets
+    first, second, third = _tick_after(loop, clock, sched, 5.0)
+    assert first == STOP
+    assert loop.safety.stop_reason is None  # resumed by the second tick
+    assert (second.v, second.w) == (pytest.approx(1.0 * DT), pytest.approx(3.0 * DT))
+    assert third.v == pytest.approx(2 * 1.0 * DT)
+    assert tracker.resets == resets + 1
+
+
+def test_a_stall_shorter_than_the_autopilot_timeout_ramps_down_from_the_last_command() -> None:
+    # 0.5 s: the autopilot was still driving the last command, so the stop ramps from
+    # it at the stop deceleration (dt capped at 0.1 s), as a stale pose's stop does.
+    loop, clock, sched, _ = _moving_loop()
+    records = []
+    clock.advance(0.5)
+    loop.on_vehicle(VehicleStatus(True, True, "GUIDED", clock.now()))
+    loop.on_pose(PoseSample(Pose(0.0, 0.0, 0.0), clock.now()))
+    records.append(loop.tick(sched.on_wake(clock.now())))
+    assert records[0].state == "stopping"
+    assert records[0].reason == "control loop stalled: no tick for 0.52 s"  # 0.5 s + a period
+    assert records[0].severity == int(Severity.WARNING)
+    assert records[0].command.v == pytest.approx(0.5 - 1.0 * 0.1)
+    for _ in range(100):
+        clock.advance(DT)
+        loop.on_vehicle(VehicleStatus(True, True, "GUIDED", clock.now()))
+        loop.on_pose(PoseSample(Pose(0.0, 0.0, 0.0), clock.now()))
+        records.append(loop.tick(sched.on_wake(clock.now())))
+        if records[-1].state == "tracking":
+            break
+    states = [r.state for r in records]
+    assert states[-2:] == ["holding", "tracking"]
+    assert records[-2].command == STOP
+    assert records[-1].command.v == pytest.approx(1.0 * DT)  # from rest
+    for a, b in itertools.pairwise(r.command for r in records):
+        assert a.v - b.v <= 1.0 * DT + 1e-12  # never a step down either
+
+
+def test_a_gap_within_the_pose_timeout_is_not_a_stall() -> None:
+    loop, clock, sched, _ = _moving_loop()
+    commands = _tick_after(loop, clock, sched, 0.25)
+    assert loop.safety.state is State.TRACKING
+    assert commands == [Command(0.5, 0.2)] * 3
+
+
+def test_a_stall_while_idle_changes_nothing() -> None:
+    loop, clock = _loop(ScriptedTracker(Command(0.5, 0.2))), FakeClock(100.0)
+    loop.set_mission([], 0)
+    sched = RateScheduler(50.0, clock.now())
+    assert _tick_after(loop, clock, sched, 0.0) == [STOP] * 3
+    assert loop.safety.state is State.IDLE
+    assert _tick_after(loop, clock, sched, 5.0) == [STOP] * 3
+    assert (loop.safety.state, loop.safety.reason) == (State.IDLE, "no mission")
