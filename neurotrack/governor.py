@@ -44,7 +44,11 @@ starts) is at the start, not at the end, and a robot beside a later leg (a
 lawnmower's next row, a hairpin's way back) stays on its own, whatever the pose
 rate, drops or stalls. The path is :attr:`~ReferenceGovernor.done` only when
 every waypoint has been reached in order, the robot's last pose is within
-``arrival_tolerance_m`` of the last point, and the reference has arrived there.
+``arrival_tolerance_m`` of the last point or past the finish line through it
+(the line across the path's heading there), and the reference has arrived there.
+The finish line is ArduPilot's own rule for a waypoint overrun: the daemon never
+reverses (its command limiter), so a rover that overran the end is finished where
+it stands rather than left waiting at v = 0.
 
 Per-waypoint radii and holds. A path built with waypoint options carries an
 acceptance radius per waypoint (``path.waypoint_accept_m``, the tolerance above
@@ -198,6 +202,11 @@ class ReferenceGovernor:
         return self._tau_s >= t_stop and self._reached <= index
 
     @property
+    def accel_mps2(self) -> float:
+        """The path's acceleration at the reference, scaled by the rate [m/s^2]."""
+        return self._rate * self._timing()[2]
+
+    @property
     def lead_m(self) -> float:
         """Along-track lead of the reference over the robot [m]."""
         return self.s_m - self.robot_s_m
@@ -212,14 +221,17 @@ class ReferenceGovernor:
     @property
     def done(self) -> bool:
         """The robot has arrived: every waypoint reached in order, its last pose within
-        arrival tolerance of the last point, and the reference at the end."""
+        arrival tolerance of the last point or past the finish line through it, and
+        the reference at the end."""
         if self._tau_s < self.path.duration_s or self._reached < len(self.path.waypoint_s):
             return False
         if self._hold < len(self._holds):
             return False  # a hold at the last waypoint is still being served
         end = self.path.end_pose
-        x, y = self._robot_xy
-        return math.hypot(x - end.x, y - end.y) <= self.path.waypoint_accept_m[-1]
+        dx, dy = self._robot_xy[0] - end.x, self._robot_xy[1] - end.y
+        if math.hypot(dx, dy) <= self.path.waypoint_accept_m[-1]:
+            return True
+        return dx * math.cos(end.theta) + dy * math.sin(end.theta) >= 0.0  # the finish line
 
     # ----------------------------------------------------------- control --
 

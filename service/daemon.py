@@ -132,7 +132,8 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
                                    defer_builds=defer_builds),
         tracker=tracker_of(config), limiter=CommandLimiter(rover_limits_of(config)),
         hold_after_s=hold.hold_after_s(1.0 / config.link.stream_rate_hz), hold_rule=hold,
-        steering=None if config.limits.steering == "auto" else config.limits.steering)
+        steering=None if config.limits.steering == "auto" else config.limits.steering,
+        speed_lag_s=config.limits.speed_lag_s)
 
 
 def _from_ground_station(msg: MavMessage) -> bool:

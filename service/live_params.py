@@ -90,7 +90,8 @@ class LiveParameters:
             self._tracker_pending = True
             return self.apply_pending() or "when the daemon is not tracking"
         restarted = self.control.retune(rover_limits_of(config), safety_params_of(config),
-                                        path_limits_of(config), config.path.max_lead_m)
+                                        path_limits_of(config), config.path.max_lead_m,
+                                        config.limits.speed_lag_s)
         if param.applies == APPLY_PATH:
             return "now: the path is built again from the rover" if restarted else "now"
         return "now"

@@ -86,6 +86,8 @@ _LIMITS = (
     ("LIM_ACCEL", "limits.max_accel_mps2", "m/s^2", "largest change of the speed command"),
     ("LIM_YAW_RATE", "limits.max_yaw_rate_rad_s", "rad/s", "top turn rate command"),
     ("LIM_YAW_ACC", "limits.max_yaw_accel_rad_s2", "rad/s^2", "largest change of the turn rate"),
+    ("LIM_SPD_LAG", "limits.speed_lag_s", "s",
+     "how long the speed trails the command; stops lead by it; 0: none"),
 )
 _PATH = (
     ("PATH_CRUISE", "path.cruise_speed_mps", "m/s", "speed on straight legs"),

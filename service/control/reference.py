@@ -94,6 +94,7 @@ class ReferenceStep:
     desired: DesiredState
     cross_track_m: float
     done: bool
+    accel_mps2: float = 0.0
 
 
 class Install(enum.Enum):
@@ -324,7 +325,8 @@ class MissionReference:
         on_x, on_y, _, _ = gov.path.geometry_at_s(gov.robot_s_m)
         cross = math.hypot(pose.x - on_x, pose.y - on_y)
         # (During a takeover the old mission's end is not this mission's.)
-        return ReferenceStep(desired, cross, gov.done and active.mission == self._mission)
+        return ReferenceStep(desired, cross, gov.done and active.mission == self._mission,
+                             gov.accel_mps2)
 
     # ----------------------------------------------------------------- building
 

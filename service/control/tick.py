@@ -123,7 +123,7 @@ class ControlSurface(Protocol):
     def engage_reason(self, now: float) -> str | None: ...
 
     def retune(self, rover_limits: RoverLimits, safety: SafetyParams, path_limits: PathLimits,
-               max_lead_m: float) -> bool: ...
+               max_lead_m: float, speed_lag_s: float = 0.0) -> bool: ...
 
     def replace_tracker(self, tracker: Tracker) -> bool: ...
 
@@ -160,11 +160,19 @@ class ControlLoop:
             (:mod:`.pose_rate`); None keeps it fixed.
         steering: "car", "skid" or None (unknown, planned as a car); see
             :meth:`set_steering`.
+        speed_lag_s: how long the vehicle's speed trails its command [s]. While the
+            reference decelerates, the command leads it by that much (v + lag * a,
+            the first-order lag's feed-forward), so the rover stops where the path
+            does instead of ``lag * v`` past it; 0: no lead. Only on the way down:
+            on the way up, a command leading ArduPilot's speed loop made the SITL
+            car overshoot the cruise more and wobble its yaw at the start, while a
+            late start costs nothing at the stop (docs/ARDUPILOT.md, "The stop").
     """
 
     def __init__(self, *, poses: PoseGate, safety: SafetyMonitor, reference: MissionReference,
                  tracker: Tracker, limiter: CommandLimiter, hold_after_s: float = 0.06,
-                 hold_rule: HoldRule | None = None, steering: str | None = None) -> None:
+                 hold_rule: HoldRule | None = None, steering: str | None = None,
+                 speed_lag_s: float = 0.0) -> None:
         self.poses = poses
         self.safety = safety
         self.reference = reference
@@ -172,6 +180,7 @@ class ControlLoop:
         self.limiter = limiter
         self.hold_after_s = hold_after_s
         self.hold_rule = hold_rule
+        self.speed_lag_s = speed_lag_s
         reference.steering = steering
         self.pose_rate = PoseRate()  # of the accepted poses
         self._step_faults = 0  # reference or tracker raised
@@ -255,7 +264,7 @@ class ControlLoop:
         return self.safety.on_mission(has, origin, absent)
 
     def retune(self, rover_limits: RoverLimits, safety: SafetyParams, path_limits: PathLimits,
-               max_lead_m: float) -> bool:
+               max_lead_m: float, speed_lag_s: float = 0.0) -> bool:
         """New limits and path settings, between ticks (a parameter changed).
 
         The limits and the safety checks use them from the next tick on. A changed path
@@ -265,6 +274,7 @@ class ControlLoop:
         that happened.
         """
         self.limiter.limits = rover_limits
+        self.speed_lag_s = speed_lag_s
         self.poses.params = safety
         self.safety.params = safety
         reference = self.reference
@@ -367,6 +377,8 @@ class ControlLoop:
             if step is None:
                 return None, None, None
             wanted = self.tracker.step(pose, step.desired, dt)
+            if self.speed_lag_s > 0.0 and step.accel_mps2 < 0.0:  # a stop's lead
+                wanted = Command(wanted.v + self.speed_lag_s * step.accel_mps2, wanted.w)
         except ValueError as exc:
             self._step_faults += 1
             _log.error("event=controller_fault error=%r", str(exc))

@@ -99,14 +99,11 @@ limits:
   max_accel_mps2: 1.0
   max_yaw_rate_rad_s: 1.5
   max_yaw_accel_rad_s2: 3.0
-  # Can the vehicle turn in place? auto: the daemon reads the autopilot's
-  # SERVO1_FUNCTION and SERVO3_FUNCTION (PARAM_REQUEST_READ) and logs
-  # event=steering_detected: left/right throttles (73/74) = skid, a steering servo
-  # (26) = car; unanswered (CAN, other autopilots): planned as a car. car: a path
-  # that starts off the rover's heading leaves it along a forward arc of
-  # path.turn_radius_m (S-shaped, back onto the first leg); skid: the same turn at
-  # 0.1 m radius, nearly in place. (docs/ARDUPILOT.md, "The start".)
-  steering: auto
+  # How long the vehicle's speed trails a change of its command [s]. The command
+  # leads the reference's deceleration by it, so a stop ends at its waypoint, not
+  # that far past (ArduPilot's SITL rovers: ~0.3 s; docs/ARDUPILOT.md, "The stop").
+  # 0: no lead. The daemon never commands reverse, so an overrun is not driven back.
+  speed_lag_s: 0.3
   # Can the vehicle turn in place? auto: the daemon reads the autopilot's
   # SERVO1_FUNCTION and SERVO3_FUNCTION (PARAM_REQUEST_READ) and logs
   # event=steering_detected: left/right throttles (73/74) = skid, a steering servo
@@ -135,10 +132,6 @@ path:
   start_tau_s: 0.5               # start-up ramp time constant [s]; 0 = none
   arrival_tolerance_m: 0.3       # distance to the last waypoint that counts as arrived
   max_lead_m: 1.0                # the reference waits when it leads the rover by this
-                                 # The reference brakes to stop within this lead, which
-                                 # caps its speed at sqrt(1.6 max_accel (max_lead - 0.2)):
-                                 # a cruise above that is refused at load, naming the
-                                 # max_lead_m that reaches it (2.0 m/s at 0.5 m/s^2: 5.2).
                                  # The reference brakes to stop within this lead, which
                                  # caps its speed at sqrt(1.6 max_accel (max_lead - 0.2)):
                                  # a cruise above that is refused at load, naming the

@@ -123,6 +123,19 @@ def test_done_only_when_the_reference_ends_and_the_robot_arrives(path: WaypointP
     assert governor.progress < 1.0
 
 
+def test_a_robot_that_overran_the_end_is_done_where_it_stands(path: WaypointPath) -> None:
+    # The daemon never reverses, so past the finish line (across the last heading) is
+    # arrived, however far: ArduPilot's rule for a waypoint overrun. Short of it, not.
+    governor = ReferenceGovernor(path, max_lead_m=2.0)
+    _perfect_robot(governor, int(path.duration_s / DT) + 50)
+    end = path.end_pose
+    assert end.theta == pytest.approx(math.pi / 2)  # the last leg runs north
+    governor.advance(DT, Pose(end.x + 0.1, end.y + 0.6, end.theta))
+    assert governor.done
+    governor.advance(DT, Pose(end.x + 0.1, end.y - 0.3, end.theta))
+    assert not governor.done
+
+
 def test_reset_from_restarts_at_rest_at_the_robots_closest_point(path: WaypointPath) -> None:
     governor = ReferenceGovernor(path, max_lead_m=2.0)
     _perfect_robot(governor, int(10.0 / DT))  # ~9 m down the first leg, then a stop

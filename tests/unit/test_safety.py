@@ -378,6 +378,22 @@ def test_commands_are_clamped_to_the_limits_and_never_jump() -> None:
         assert abs(b.w - a.w) <= 3.0 * DT + 1e-12
 
 
+def test_the_daemon_never_commands_reverse_a_rover_ahead_of_its_reference_waits() -> None:
+    # The paper's law asks for v < 0 when the rover is ahead of the reference (at the
+    # end of a mission, by centimetres); every path is driven forwards, so the guard
+    # sends 0 (slewed down to it) and keeps the yaw rate.
+    loop, clock = _control(Command(0.5, 0.2))
+    assert _run(loop, clock, 60)[-1] == Command(0.5, 0.2)
+    tracker = loop.tracker
+    assert isinstance(tracker, ScriptedTracker)
+    tracker.command = Command(-0.3, 0.1)
+    cmds = _run(loop, clock, 60)
+    assert min(c.v for c in cmds) == 0.0
+    assert cmds[-1] == Command(0.0, 0.1)
+    for a, b in itertools.pairwise(cmds):
+        assert a.v - b.v <= 1.0 * DT + 1e-12
+
+
 def test_a_pose_that_stops_updating_holds_the_last_command_instead_of_chasing_it() -> None:
     tracker = ScriptedTracker(Command(0.5, 0.2))
     clock = FakeClock(100.0)
@@ -486,3 +502,61 @@ def test_a_stall_while_idle_changes_nothing() -> None:
     assert loop.safety.state is State.IDLE
     assert _tick_after(loop, clock, sched, 5.0) == [STOP] * 3
     assert (loop.safety.state, loop.safety.reason) == (State.IDLE, "no mission")
+
+
+# ------------------------------------------------------------- the stop's lead
+
+
+@dataclass
+class FeedForward:
+    """A Tracker that commands the reference's own speeds: the lead is all that differs."""
+
+    name: str = "feed-forward"
+
+    def step(self, robot: Pose, desired: DesiredState, dt: float) -> Command:
+        return Command(desired.v, desired.w)
+
+    def reset(self) -> None:
+        pass
+
+
+def _drive_on_the_reference(speed_lag_s: float) -> list[tuple[float, float]]:
+    """A rover exactly on the reference along a 10 m line; (reference v, command v)."""
+    loop = ControlLoop(poses=PoseGate(PARAMS),
+                       safety=SafetyMonitor(PARAMS, engagement=operator_engaging()),
+                       reference=MissionReference(PathLimits(cruise_speed_mps=0.8), max_lead_m=1.0),
+                       tracker=FeedForward(), limiter=CommandLimiter(RoverLimits(1.0, 1.0, 1.5, 3.0)),
+                       speed_lag_s=speed_lag_s)
+    loop.set_mission([(10.0, 0.0)], 0)
+    clock = FakeClock(100.0)
+    sched = RateScheduler(50.0, clock.now())
+    pose, out = Pose(0.0, 0.0, 0.0), []
+    for _ in range(2000):
+        loop.on_vehicle(VehicleStatus(True, True, "GUIDED", clock.now()))
+        loop.on_pose(PoseSample(pose, clock.now()))
+        record = loop.tick(sched.on_wake(clock.now()))
+        if record.ref is not None:
+            out.append((record.ref.v, record.command.v))
+            pose = record.ref.pose
+        if record.mission_complete:
+            break
+        clock.advance(DT)
+    return out
+
+
+def test_a_stop_s_command_leads_the_reference_deceleration_by_the_speed_lag() -> None:
+    # v + lag * a on the way down (a = -0.5 m/s^2 here: 0.15 m/s below the reference),
+    # the reference's own speed on the way up and at cruise.
+    led = _drive_on_the_reference(0.3)
+    plain = _drive_on_the_reference(0.0)
+    assert all(cmd == pytest.approx(ref, abs=1e-9) for ref, cmd in plain)
+    top = max(range(len(led)), key=lambda i: led[i][0])
+    rising, falling = led[:top], led[top:]
+    assert all(cmd == pytest.approx(ref, abs=1e-9) for ref, cmd in rising)
+    # (The profile eases into its full -0.5 m/s^2 above ~0.6 m/s, leading by less there.)
+    gaps = [ref - cmd for ref, cmd in falling if 0.3 < ref < 0.55]
+    assert gaps
+    assert min(gaps) == pytest.approx(0.15, abs=1e-6)
+    assert max(gaps) == pytest.approx(0.15, abs=1e-6)
+    assert max(ref - cmd for ref, cmd in falling) <= 0.15 + 1e-6
+    assert min(cmd for _, cmd in led) >= 0.0  # led below zero at the very end: 0, never reverse
