@@ -11,12 +11,64 @@ whose bounding box cannot hold anything nearer.
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 _CHUNK = 4096  # rows converted per C call (each well under a millisecond)
+
+
+@dataclass(frozen=True, slots=True)
+class ChordArrays:
+    """A :class:`ChordIndex` as arrays: chords (start, direction, squared length), the
+    bounding boxes of blocks of chords, the long chords, the grid (keys, chords)."""
+
+    ax: FloatArray
+    ay: FloatArray
+    bx: FloatArray
+    by: FloatArray
+    len2: FloatArray
+    boxes: tuple[FloatArray, FloatArray, FloatArray, FloatArray]  # x_min, x_max, y_min, y_max
+    long: NDArray[np.int64]
+    keys: NDArray[np.int64]
+    chords: NDArray[np.int64]
+
+    @classmethod
+    def of(cls, xs: FloatArray, ys: FloatArray) -> ChordArrays:
+        """The arrays of the node polyline (xs, ys) [m]."""
+        ax, ay = xs[:-1], ys[:-1]
+        bx, by = xs[1:] - ax, ys[1:] - ay
+        len2 = np.maximum(bx * bx + by * by, 1e-18)
+        n, b = len(ax), ChordIndex._BLOCK
+        pad = (-n) % b
+        lo_x = np.concatenate([np.minimum(xs[:-1], xs[1:]), np.full(pad, np.inf)])
+        hi_x = np.concatenate([np.maximum(xs[:-1], xs[1:]), np.full(pad, -np.inf)])
+        lo_y = np.concatenate([np.minimum(ys[:-1], ys[1:]), np.full(pad, np.inf)])
+        hi_y = np.concatenate([np.maximum(ys[:-1], ys[1:]), np.full(pad, -np.inf)])
+        boxes = (lo_x.reshape(-1, b).min(axis=1), hi_x.reshape(-1, b).max(axis=1),
+                 lo_y.reshape(-1, b).min(axis=1), hi_y.reshape(-1, b).max(axis=1))
+        cell = ChordIndex._CELL_M
+        ix0 = np.floor(np.minimum(xs[:-1], xs[1:]) / cell).astype(np.int64)
+        ix1 = np.floor(np.maximum(xs[:-1], xs[1:]) / cell).astype(np.int64)
+        iy0 = np.floor(np.minimum(ys[:-1], ys[1:]) / cell).astype(np.int64)
+        iy1 = np.floor(np.maximum(ys[:-1], ys[1:]) / cell).astype(np.int64)
+        short = len2 <= cell * cell
+        chord = np.flatnonzero(short)
+        ix0, ix1, iy0, iy1 = ix0[short], ix1[short], iy0[short], iy1[short]
+        keys = np.concatenate([_key(ix, iy) for ix in (ix0, ix1) for iy in (iy0, iy1)])
+        chords = np.tile(chord, 4)
+        order = np.lexsort((chords, keys))
+        keys, chords = keys[order], chords[order]
+        fresh = np.concatenate([[True], (np.diff(keys) != 0) | (np.diff(chords) != 0)])
+        return cls(ax, ay, bx, by, len2, boxes, np.flatnonzero(~short), keys[fresh],
+                   chords[fresh])
+
+
+def _key(ix: NDArray[np.int64], iy: NDArray[np.int64]) -> NDArray[np.int64]:
+    return ix * ChordIndex._STRIDE + iy
 
 
 class ChordIndex:
@@ -36,9 +88,26 @@ class ChordIndex:
     _STRIDE = 1 << 31
 
     def __init__(self, xs: FloatArray, ys: FloatArray) -> None:
-        self.ax, self.ay = xs[:-1], ys[:-1]
-        self.bx, self.by = xs[1:] - self.ax, ys[1:] - self.ay
-        self.len2 = np.maximum(self.bx * self.bx + self.by * self.by, 1e-18)
+        for _ in self._fill(ChordArrays.of(xs, ys)):
+            pass
+
+    @classmethod
+    def assemble(cls, arrays: ChordArrays) -> Generator[None, None, ChordIndex]:
+        """The index of :meth:`arrays`, made in steps: one ``next`` per chunk of rows
+        (each well under a millisecond), the index as the generator's return value."""
+        index = cls.__new__(cls)
+        yield from index._fill(arrays)
+        return index
+
+    def arrays(self) -> ChordArrays:
+        """The index as arrays only (what :meth:`assemble` takes): cheap to pickle."""
+        return ChordArrays(self.ax, self.ay, self.bx, self.by, self.len2, self._box_arrays,
+                            self._long, self.keys, self.chords)
+
+    def _fill(self, arrays: ChordArrays) -> Generator[None, None, None]:
+        self.ax, self.ay, self.bx, self.by = arrays.ax, arrays.ay, arrays.bx, arrays.by
+        self.len2, self._box_arrays = arrays.len2, arrays.boxes
+        self._long, self.keys, self.chords = arrays.long, arrays.keys, arrays.chords
         # The same chords as plain floats for windowed (per-tick) queries, made in
         # chunks: one list(zip(...)) of 82 000 rows is a single C call holding the GIL
         # for ~58 ms (measured), which stalls the event loop while the daemon builds
@@ -49,35 +118,19 @@ class ChordIndex:
             self._rows.extend(zip(
                 self.ax[part].tolist(), self.ay[part].tolist(), self.bx[part].tolist(),
                 self.by[part].tolist(), self.len2[part].tolist(), strict=True))
+            yield
         # Bounding boxes (x_min, x_max, y_min, y_max) of blocks of _BLOCK consecutive
         # chords: a windowed query skips every block that cannot hold a nearer chord.
-        n, b = len(self.ax), self._BLOCK
-        pad = (-n) % b
-        lo_x = np.concatenate([np.minimum(xs[:-1], xs[1:]), np.full(pad, np.inf)])
-        hi_x = np.concatenate([np.maximum(xs[:-1], xs[1:]), np.full(pad, -np.inf)])
-        lo_y = np.concatenate([np.minimum(ys[:-1], ys[1:]), np.full(pad, np.inf)])
-        hi_y = np.concatenate([np.maximum(ys[:-1], ys[1:]), np.full(pad, -np.inf)])
-        self._boxes: list[tuple[float, float, float, float]] = list(zip(
-            lo_x.reshape(-1, b).min(axis=1).tolist(), hi_x.reshape(-1, b).max(axis=1).tolist(),
-            lo_y.reshape(-1, b).min(axis=1).tolist(), hi_y.reshape(-1, b).max(axis=1).tolist(),
-            strict=True))
-        ix0 = np.floor(np.minimum(xs[:-1], xs[1:]) / self._CELL_M).astype(np.int64)
-        ix1 = np.floor(np.maximum(xs[:-1], xs[1:]) / self._CELL_M).astype(np.int64)
-        iy0 = np.floor(np.minimum(ys[:-1], ys[1:]) / self._CELL_M).astype(np.int64)
-        iy1 = np.floor(np.maximum(ys[:-1], ys[1:]) / self._CELL_M).astype(np.int64)
-        short = self.len2 <= self._CELL_M * self._CELL_M
-        self._long = np.flatnonzero(~short)
-        chord = np.flatnonzero(short)
-        ix0, ix1, iy0, iy1 = ix0[short], ix1[short], iy0[short], iy1[short]
-        keys = np.concatenate([self._key(ix, iy) for ix in (ix0, ix1) for iy in (iy0, iy1)])
-        chords = np.tile(chord, 4)
-        order = np.lexsort((chords, keys))
-        keys, chords = keys[order], chords[order]
-        fresh = np.concatenate([[True], (np.diff(keys) != 0) | (np.diff(chords) != 0)])
-        self.keys, self.chords = keys[fresh], chords[fresh]
+        self._boxes: list[tuple[float, float, float, float]] = []
+        lo_x, hi_x, lo_y, hi_y = self._box_arrays
+        for lo in range(0, len(lo_x), _CHUNK):
+            part = slice(lo, lo + _CHUNK)
+            self._boxes.extend(zip(lo_x[part].tolist(), hi_x[part].tolist(),
+                                   lo_y[part].tolist(), hi_y[part].tolist(), strict=True))
+            yield
 
     def _key(self, ix: NDArray[np.int64], iy: NDArray[np.int64]) -> NDArray[np.int64]:
-        return ix * self._STRIDE + iy
+        return _key(ix, iy)
 
     def nearest(self, x: float, y: float, chords: NDArray[np.int64]) -> tuple[int, float]:
         """(chord index, parameter in [0, 1]) of the nearest among ``chords``."""

@@ -252,6 +252,7 @@ class PathBudgetError(ValueError):
     Attributes:
         nodes: how many the path needs.
         budget: the most allowed.
+        length_m: the path's length [m].
     """
 
     def __init__(self, nodes: int, budget: int, length_m: float) -> None:
@@ -260,6 +261,11 @@ class PathBudgetError(ValueError):
             f"limit of {budget} (fewer corners or shorter curves)")
         self.nodes = nodes
         self.budget = budget
+        self.length_m = length_m
+
+    def __reduce__(self) -> tuple[type[PathBudgetError], tuple[int, int, float]]:
+        """Pickled by its fields (a worker process hands it back to the daemon)."""
+        return type(self), (self.nodes, self.budget, self.length_m)
 
 
 def fine_zones(limits: PathLimits, start_speed_mps: float,

@@ -62,7 +62,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from bisect import bisect_left, bisect_right
-from collections.abc import Sequence
+from collections.abc import Generator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,7 +81,8 @@ from neurotrack.path_geometry import (
     piece_point,
     start_vertices,
 )
-from neurotrack.path_query import ChordIndex
+from neurotrack.path_query import ChordArrays, ChordIndex
+from neurotrack.path_transfer import PathTables
 from neurotrack.speed_profile import (
     PathBudgetError,
     PathLimits,
@@ -270,26 +271,60 @@ class WaypointPath:
         waypoint_s: tuple[float, ...], limits: PathLimits,
     ) -> None:
         """Use :meth:`build`; this takes already-validated tables."""
-        self.limits = limits
-        self._pieces = pieces
-        self._piece_s0: list[float] = pieces[:, 0].tolist()
-        # Plain float rows for the per-tick queries (numpy indexing costs ~1 us a call
-        # and much more with cold caches; see docs/BENCHMARKS.md "Daemon").
-        self._piece_rows: list[tuple[float, ...]] = [tuple(r) for r in pieces.tolist()]
-        self._s_nodes = s_nodes
         ds = np.diff(s_nodes)
         v2 = v_nodes * v_nodes
         accel = np.diff(v2) / (2.0 * ds)
         dt = 2.0 * ds / (v_nodes[:-1] + v_nodes[1:])
-        self._s_list: list[float] = s_nodes.tolist()
-        self._v_list: list[float] = v_nodes.tolist()
-        self._a_list: list[float] = accel.tolist()
-        self._t_list: list[float] = np.concatenate([[0.0], np.cumsum(dt)]).tolist()
-        self._x_nodes, self._y_nodes = self._positions(s_nodes)
-        self._index = ChordIndex(self._x_nodes, self._y_nodes)
-        self._waypoint_s = waypoint_s
-        self._waypoint_hold_s: tuple[float, ...] = (0.0,) * len(waypoint_s)
-        self._waypoint_accept_m = (limits.arrival_tolerance_m,) * len(waypoint_s)
+        xs, ys = _positions(pieces, s_nodes)
+        tables = PathTables(
+            limits, pieces, s_nodes, v_nodes, accel, np.concatenate([[0.0], np.cumsum(dt)]),
+            xs, ys, ChordArrays.of(xs, ys), waypoint_s, (0.0,) * len(waypoint_s),
+            (limits.arrival_tolerance_m,) * len(waypoint_s))
+        for _ in self._fill(tables):
+            pass
+
+    @classmethod
+    def assemble(cls, tables: PathTables) -> Generator[None, None, WaypointPath]:
+        """The path of :meth:`tables`, made in steps: one ``next`` per chunk of a few
+        thousand rows (each well under a millisecond), the path as the generator's
+        return value (``neurotrack.path_transfer`` says why)."""
+        path = cls.__new__(cls)
+        yield from path._fill(tables)
+        return path
+
+    def tables(self) -> PathTables:
+        """This path as arrays only (what :meth:`assemble` takes): cheap to pickle."""
+        return PathTables(
+            self.limits, self._pieces, self._s_nodes, np.array(self._v_list),
+            np.array(self._a_list), np.array(self._t_list), self._x_nodes, self._y_nodes,
+            self._index.arrays(), self._waypoint_s, self._waypoint_hold_s,
+            self._waypoint_accept_m)
+
+    def _fill(self, tables: PathTables) -> Generator[None, None, None]:
+        self.limits = tables.limits
+        self._pieces = pieces = tables.pieces
+        self._s_nodes = tables.s_nodes
+        # Plain float rows for the per-tick queries (numpy indexing costs ~1 us a call
+        # and much more with cold caches; see docs/BENCHMARKS.md "Daemon").
+        self._piece_s0: list[float] = []
+        yield from _extend(self._piece_s0, pieces[:, 0])
+        self._piece_rows: list[tuple[float, ...]] = []
+        for lo in range(0, len(pieces), _CHUNK):
+            self._piece_rows.extend(tuple(r) for r in pieces[lo : lo + _CHUNK].tolist())
+            yield
+        self._s_list: list[float] = []
+        yield from _extend(self._s_list, tables.s_nodes)
+        self._v_list: list[float] = []
+        yield from _extend(self._v_list, tables.v_nodes)
+        self._a_list: list[float] = []
+        yield from _extend(self._a_list, tables.accel)
+        self._t_list: list[float] = []
+        yield from _extend(self._t_list, tables.t_nodes)
+        self._x_nodes, self._y_nodes = tables.x_nodes, tables.y_nodes
+        self._index = yield from ChordIndex.assemble(tables.index)
+        self._waypoint_s = tables.waypoint_s
+        self._waypoint_hold_s = tables.waypoint_hold_s
+        self._waypoint_accept_m = tables.waypoint_accept_m
 
     @classmethod
     def build(
@@ -519,18 +554,28 @@ class WaypointPath:
         x, y = piece_point(x0, y0, th0, k0, c, u)
         return x, y, wrap_angle(th0 + k0 * u + 0.5 * c * u * u), k0 + c * u
 
-    def _positions(self, s: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Positions at sorted arc lengths (vectorised over all nodes)."""
-        p = self._pieces
-        idx = np.clip(np.searchsorted(p[:, 0], s, side="right") - 1, 0, len(p) - 1)
-        u = s - p[idx, 0]
-        x0, y0, th0, k0, c = (p[idx, j] for j in range(2, 7))
-        half = 0.5 * k0 * u
-        chord = u * np.sinc(half / math.pi)  # 2 sin(k0 u / 2) / k0, exact for k0 -> 0
-        xs = x0 + chord * np.cos(th0 + half)
-        ys = y0 + chord * np.sin(th0 + half)
-        cl = np.flatnonzero(c != 0.0)
-        if cl.size:
-            cx, cy = clothoid_xy(x0[cl], y0[cl], th0[cl], k0[cl], c[cl], u[cl])
-            xs[cl], ys[cl] = cx, cy
-        return xs, ys
+
+_CHUNK = 4096  # rows converted to plain floats per step (each well under a millisecond)
+
+
+def _extend(values: list[float], array: FloatArray) -> Generator[None, None, None]:
+    """Append ``array`` to ``values`` as plain floats, one chunk per step."""
+    for lo in range(0, len(array), _CHUNK):
+        values.extend(array[lo : lo + _CHUNK].tolist())
+        yield
+
+
+def _positions(p: FloatArray, s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Positions at sorted arc lengths ``s`` on the pieces ``p`` (vectorised over all nodes)."""
+    idx = np.clip(np.searchsorted(p[:, 0], s, side="right") - 1, 0, len(p) - 1)
+    u = s - p[idx, 0]
+    x0, y0, th0, k0, c = (p[idx, j] for j in range(2, 7))
+    half = 0.5 * k0 * u
+    chord = u * np.sinc(half / math.pi)  # 2 sin(k0 u / 2) / k0, exact for k0 -> 0
+    xs = x0 + chord * np.cos(th0 + half)
+    ys = y0 + chord * np.sin(th0 + half)
+    cl = np.flatnonzero(c != 0.0)
+    if cl.size:
+        cx, cy = clothoid_xy(x0[cl], y0[cl], th0[cl], k0[cl], c[cl], u[cl])
+        xs[cl], ys[cl] = cx, cy
+    return xs, ys
