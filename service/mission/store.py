@@ -28,6 +28,7 @@ from .model import Mission, MissionItem, check_item
 __all__ = ["FORMAT_VERSION", "MissionStore", "MissionStoreError"]
 
 FORMAT_VERSION = 1
+JSON_CHUNK = 200  # list entries per json C call when the store writes (encode_json)
 _ITEM_FIELDS = (
     "seq", "frame", "command", "x", "y", "z",
     "param1", "param2", "param3", "param4", "current", "autocontinue",
@@ -81,7 +82,7 @@ class MissionStore:
         Raises:
             MissionStoreError: the file could not be written; the old one is intact.
         """
-        data = json.dumps(mission_to_dict(mission), indent=1).encode("utf-8")
+        data = encode_json(mission_to_dict(mission)).encode("utf-8")
         tmp = self.temp_path
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -105,6 +106,27 @@ def _fsync_dir(folder: Path) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+def encode_json(data: dict[str, Any], chunk: int = JSON_CHUNK) -> str:
+    """``json.dumps(data)``, byte for byte, with long lists encoded ``chunk`` entries at
+    a time.
+
+    The store writes in a worker thread. With ``indent`` json runs its pure-Python
+    encoder (47 ms for 2000 items), without it one C call (14 ms) that holds the GIL
+    throughout; either way the event loop waited for the GIL and missed ticks during
+    a 2000-item upload. Chunks of 200 items are C calls of ~1.5 ms each.
+    """
+    fields = []
+    for key, value in data.items():
+        if isinstance(value, list) and len(value) > chunk:
+            parts = (json.dumps(value[lo : lo + chunk])[1:-1]
+                     for lo in range(0, len(value), chunk))
+            text = "[" + ", ".join(parts) + "]"
+        else:
+            text = json.dumps(value)
+        fields.append(f"{json.dumps(key)}: {text}")
+    return "{" + ", ".join(fields) + "}"
 
 
 def mission_to_dict(mission: Mission) -> dict[str, Any]:

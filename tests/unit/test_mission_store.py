@@ -8,7 +8,12 @@ from pathlib import Path
 
 import pytest
 from neurotrack.service.mission.model import Mission, MissionItem
-from neurotrack.service.mission.store import MissionStore, MissionStoreError
+from neurotrack.service.mission.store import (
+    MissionStore,
+    MissionStoreError,
+    encode_json,
+    mission_to_dict,
+)
 
 
 def _mission(north_m: float) -> Mission:
@@ -108,3 +113,14 @@ def test_unwritable_store_raises_store_error_and_keeps_the_old_file(tmp_path: Pa
     loaded = MissionStore(path).load()
     assert loaded is not None
     assert loaded.waypoints_enu == ((2.0, 1.0),)
+
+
+def test_the_store_s_chunked_json_is_byte_for_byte_json_dumps() -> None:
+    # 450 items: lists longer than a chunk, in chunks of 200, 7 and 1 (NaN params too).
+    items = tuple(MissionItem(seq=i, frame=1, command=16, x=float(i), y=-0.5 * i,
+                              param4=math.nan if i % 3 else 0.0) for i in range(450))
+    mission = Mission(items=items, waypoints_enu=tuple((-0.5 * i, float(i)) for i in range(1, 450)),
+                      waypoint_seqs=tuple(range(1, 450)), start_seq=1)
+    data = mission_to_dict(mission)
+    for chunk in (200, 7, 1):
+        assert encode_json(data, chunk) == json.dumps(data)
