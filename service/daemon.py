@@ -31,6 +31,7 @@ import contextlib
 import logging
 import math
 import time
+from collections.abc import Callable, Generator
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,7 @@ from typing import Any
 from neurotrack.geometry import STOP
 from neurotrack.link.ardupilot import INITIALISING
 from neurotrack.link.clock import Clock
+from neurotrack.path_transfer import PathTables
 from neurotrack.waypoints import WaypointPath
 
 from .config import Config
@@ -61,7 +63,7 @@ from .mavlink.telemetry import StatusSnapshot, Telemetry
 from .mavlink.transport import MavlinkTransport
 from .mission.follower import NOT_YET, AutopilotMission, Followed
 from .mission.model import Mission
-from .mission.pathcheck import path_problem
+from .mission.pathcheck import PathCheck, PathProblem
 from .mission.progress import Progress, ProgressStore, mission_fingerprint
 from .mission.server import MissionServer
 from .mission.store import MissionStore, MissionStoreError
@@ -78,6 +80,7 @@ from .transports.base import (
     VehicleSteering,
 )
 from .transports.registry import make_transport
+from .worker import PathWorker
 
 _log = logging.getLogger("neurotrack.daemon")
 
@@ -96,6 +99,10 @@ REBOOT_GAP_S = 1.5  # clock seconds without a heartbeat (10 Hz asked, 1 Hz after
 #: Uploads, clears and set-current to 1/191 while the daemon follows the autopilot.
 FOLLOWING = ("mission.source is autopilot: the daemon drives the autopilot's own mission; "
              "upload to the autopilot (1/1) and set its current item there")
+#: Real seconds of a tick spent turning a built path's arrays into its per-tick tables
+#: (``WaypointPath.assemble``, chunks well under 1 ms): a 150 000-sample path takes
+#: ~70 ms, spread over the ticks so none is late (a tick's own work is ~1 ms of 20).
+PATH_LOAD_SLICE_S = 0.003
 MISSION_CLOCK = time.monotonic  # the mission server's time: real seconds (see below)
 # A state change is logged at the level its STATUSTEXT severity means.
 SEVERITY_LEVEL = {Severity.ERROR: logging.ERROR, Severity.WARNING: logging.WARNING,
@@ -135,6 +142,44 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
         steering=None if config.limits.steering == "auto" else config.limits.steering)
 
 
+def _undrivable(exc: BaseException) -> ValueError:
+    """A path build's exception as the undrivable-path error the control loop reports.
+
+    A ValueError is an undrivable mission; anything else (out of memory, the worker
+    killed: BrokenProcessPool, a bug) is logged and reported the same way: the
+    mission is kept and not driven, the daemon goes on streaming zeros.
+    """
+    if isinstance(exc, ValueError):
+        return exc
+    _log.error("event=path_build_failed error=%r", exc, exc_info=exc)
+    return ValueError(f"path build failed: {type(exc).__name__}: {exc}"[:200])
+
+
+class _LiveCheck:
+    """The upload check with the path settings in force when it runs (they are live
+    parameters). Pickled, for the worker process, as the :class:`PathCheck` of the
+    configuration in force then.
+
+    Args:
+        config: the configuration in force.
+    """
+
+    def __init__(self, config: Callable[[], Config]) -> None:
+        self._config = config
+
+    def current(self) -> PathCheck:
+        """The check with the settings in force now."""
+        config = self._config()
+        return PathCheck(path_limits_of(config), config.limits.max_speed_mps)
+
+    def __call__(self, mission: Mission) -> PathProblem | None:
+        return self.current()(mission)
+
+    def __reduce__(self) -> tuple[type[PathCheck], tuple[Any, ...]]:
+        check = self.current()
+        return PathCheck, (check.limits, check.max_speed_mps)
+
+
 def _from_ground_station(msg: MavMessage) -> bool:
     """A ground station's message (sysid 255, the QGC/MAVProxy/Mission Planner default):
     its address is pinned in the GCS link's reply table. With signing, every signed
@@ -150,10 +195,13 @@ class Daemon:
         clock: the daemon clock (a ScaledClock, accelerated in SITL).
         transport: use this transport instead of building one from ``link.url``.
         notifier: systemd notifier (default: from the environment).
+        path_worker: where upload checks and path builds run (default: a worker
+            process, see :mod:`.worker`); the daemon shuts it down.
     """
 
     def __init__(self, config: Config, clock: Clock, *, transport: Transport | None = None,
-                 notifier: Notifier | None = None) -> None:
+                 notifier: Notifier | None = None,
+                 path_worker: PathWorker | None = None) -> None:
         # Parameters set from a ground station and saved are laid over the file's values.
         self.live = LiveParameters(config, notify=self._notify)
         self.config = config = self.live.config
@@ -182,13 +230,17 @@ class Daemon:
         self._reboots_seen = 0
         self._last_status_real_s = -math.inf
         self._pose_rate_logged: float | None = None  # the measured pose rate last logged [Hz]
-        self._build: tuple[PathRequest, asyncio.Future[WaypointPath]] | None = None
+        self._build: tuple[PathRequest, asyncio.Future[PathTables]] | None = None
+        # A built path being turned into its per-tick tables, a slice a tick.
+        self._loading: tuple[PathRequest, Generator[None, None, WaypointPath]] | None = None
         self._mission_seqs: tuple[int, ...] = ()  # item seq of each waypoint the loop drives
         self._vehicle: VehicleStatus | None = None  # the last vehicle status, for telemetry
         self._speed_mps: float | None = None  # ground speed of the last accepted pose
-        # Uploaded missions are checked (can their path be built within budget?) here,
-        # off the event loop: ~90 ms for 2000 items would cost ticks.
-        self._checker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mission-check")
+        # Uploaded missions are checked (can their path be built within budget?) and
+        # paths built in a worker process: ~90 ms and ~200 ms for 2000 items would
+        # cost ticks on the loop, and did in a worker thread (the GIL; .worker).
+        self._worker = path_worker or PathWorker()
+        self._path_check = _LiveCheck(lambda: self.live.config)
         self._link_problem: str | None = None
         self._files = ThreadPoolExecutor(max_workers=1, thread_name_prefix="state-files")
         # Mission store writes (fsync) off the loop, on their own thread: a run log being
@@ -214,7 +266,7 @@ class Daemon:
                 on_mission=self._on_mission, clock=MISSION_CLOCK,
                 system_id=self.config.link.system_id,
                 component_id=self.config.link.component_id,
-                check=self._path_problem, executor=self._checker,
+                check=self._path_check, executor=self._worker,
                 save_executor=self._mission_writes,
                 refuse_changes=FOLLOWING if following else None)
         except MissionStoreError as exc:
@@ -234,7 +286,7 @@ class Daemon:
         autopilot = (self.config.link.autopilot_system, self.config.link.autopilot_component)
         follower = AutopilotMission(send=link.send, clock=MISSION_CLOCK,
                                     origin=lambda: self.origin, on_mission=self._on_followed,
-                                    check=self._path_problem, executor=self._checker,
+                                    check=self._path_check, executor=self._worker,
                                     own_ids=ids, autopilot=autopilot,
                                     on_waiting=self._autopilot_mission_awaited)
         link.add_handler(lambda msg, _link: follower.handle(msg))
@@ -264,12 +316,6 @@ class Daemon:
             self._load_mission(mission, MissionOrigin.STORED, absent=followed.reason)
         else:
             self._on_mission(mission, absent=followed.reason)
-
-    def _path_problem(self, mission: Mission) -> tuple[int, str] | None:
-        """The upload check, with the path settings in force (a worker thread runs it)."""
-        config = self.live.config
-        return path_problem(mission, path_limits_of(config),
-                            max_speed_mps=config.limits.max_speed_mps)
 
     def _notify(self, text: str, severity: int) -> None:
         if self.telemetry is not None:
@@ -350,6 +396,7 @@ class Daemon:
         window = self.replay_window
         if window is not None and window.load(self._signing_path()):
             _log.info("event=signing_state_restored path=%s", self._signing_path())
+        self._worker.start()  # in the background: its imports take ~0.3 s, no tick waits
         self.missions = self._make_mission_server()
         _log.info("event=opening link=%s", self.config.link.url)
         await self.transport.open(wait_for_peer=False)
@@ -402,7 +449,7 @@ class Daemon:
         if self.runlog is not None:
             self.runlog.close()
         self._save_signing()
-        self._checker.shutdown(wait=False, cancel_futures=True)
+        self._worker.shutdown(wait=False, cancel_futures=True)  # (a build is not waited for)
         self._mission_writes.shutdown(wait=True)  # a mission being stored is finished first
         self._files.shutdown(wait=True, cancel_futures=True)  # (a log compression queued
         # for later is dropped: the next start-up does it)
@@ -431,6 +478,7 @@ class Daemon:
         finally:
             if self._build is not None:  # a path still being built is not wanted any more
                 self._build[1].cancel()
+            self._loading = None
             if self.transport.is_open:  # whatever ended the run: command a stop first
                 await self._stream_stop()
             self.notifier.stopping()
@@ -591,28 +639,46 @@ class Daemon:
     # ----------------------------------------------------------------- the tick
 
     def _service_builds(self, now: float) -> None:
-        """Install a path built off the tick; start building the next requested one.
+        """Take a path built off the tick; start building the next requested one.
 
-        Paths are built in a worker thread (``asyncio.to_thread``): their cost grows
-        with the mission and must not delay a tick (a 65 ms build at --speedup 5 once
-        made the first tick look like a stale pose). While the thread runs it holds
-        the GIL in turns, so a tick may start up to one switch interval (5 ms) late.
+        Paths are built in the worker process (:mod:`.worker`): their cost grows with
+        the mission and must not delay a tick (a 65 ms build at --speedup 5 once made
+        the first tick look like a stale pose). A built path comes back as arrays
+        (:class:`~neurotrack.path_transfer.PathTables`) and is loaded in slices
+        (:meth:`_load_path`) before it is installed.
         """
         if self._build is not None and self._build[1].done():
             request, future = self._build
             self._build = None
             exc = future.exception()
-            if exc is not None and not isinstance(exc, ValueError):
-                # Out of memory, or a bug: the mission is not driven (and is kept and
-                # reported, as an undrivable one is); the daemon goes on streaming zeros.
-                _log.error("event=path_build_failed error=%r", exc, exc_info=exc)
-                exc = ValueError(f"path build failed: {type(exc).__name__}: {exc}"[:200])
-            result = exc if exc is not None else future.result()
-            self.control.install_path(request, result, now)
-        if self._build is None:
+            if exc is None:
+                self._loading = (request, WaypointPath.assemble(future.result()))
+            else:
+                self.control.install_path(request, _undrivable(exc), now)
+        if self._build is None and self._loading is None:
             wanted = self.control.claim_request()
             if wanted is not None:
-                self._build = (wanted, asyncio.ensure_future(asyncio.to_thread(wanted.build)))
+                build = asyncio.get_running_loop().run_in_executor(self._worker,
+                                                                   wanted.build_tables)
+                self._build = (wanted, build)
+
+    def _load_path(self, now: float) -> None:
+        """Load the built path's tables for up to PATH_LOAD_SLICE_S; install it when done."""
+        if self._loading is None:
+            return
+        request, steps = self._loading
+        began = time.perf_counter()
+        result: WaypointPath | ValueError
+        try:
+            while time.perf_counter() - began < PATH_LOAD_SLICE_S:
+                next(steps)
+            return
+        except StopIteration as done:
+            result = done.value
+        except Exception as exc:  # a bug, or out of memory: as a build that failed
+            result = _undrivable(exc)
+        self._loading = None
+        self.control.install_path(request, result, now)
 
     async def _tick(self, timing: TickTiming) -> None:
         problem = self.transport.link_problem
@@ -634,6 +700,7 @@ class Daemon:
             self._limited.log(logging.ERROR, "send_failed", "error=%r", str(exc))
         self.last_record = record
         self._report(record, timing, compute_s)
+        self._load_path(timing.now_s)  # (after the send: the command is not delayed)
 
     def _report(self, record: TickRecord, timing: TickTiming, compute_s: float) -> None:
         for tr in record.transitions:

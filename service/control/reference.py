@@ -10,7 +10,7 @@ the mission is done.
 Building a path costs time that grows with the mission (milliseconds for a few
 points, more for hundreds). With ``defer_builds`` no tick builds one: the step
 files a :class:`PathRequest`, the owner of the loop (the daemon) takes it with
-:meth:`~MissionReference.claim_request`, builds it elsewhere (a worker thread) and
+:meth:`~MissionReference.claim_request`, builds it elsewhere (a worker process) and
 hands the result back between ticks (:meth:`~MissionReference.install`). A path
 from rest is used only if the rover is still within ``START_OFFSET_M`` of the
 pose it was built from, a takeover's within ``TAKEOVER_OFFSET_M`` (the rover
@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 from neurotrack.geometry import DesiredState, Pose
 from neurotrack.governor import ReferenceGovernor
+from neurotrack.path_transfer import PathTables
 from neurotrack.waypoints import PathLimits, WaypointOptions, WaypointPath
 
 _log = logging.getLogger(__name__)
@@ -49,7 +50,7 @@ TAKEOVER_OFFSET_M = 2.0  # ... or this close for a takeover (moving on; the refe
 class PathRequest:
     """A waypoint path to build off the control tick (``defer_builds``).
 
-    Immutable inputs only, so :meth:`build` may run in a worker thread.
+    Immutable, picklable inputs only, so :meth:`build` may run in a worker process.
 
     Attributes:
         generation: which request this is (a newer one supersedes it).
@@ -79,6 +80,11 @@ class PathRequest:
         return WaypointPath.build(self.points, self.limits, self.start_speed_mps,
                                   self.start_heading_rad, options=self.options,
                                   labels=self.labels)
+
+    def build_tables(self) -> PathTables:
+        """The path as arrays only (:mod:`neurotrack.path_transfer`): what a worker
+        process hands back, cheap to pickle and to load (raises as :meth:`build`)."""
+        return self.build().tables()
 
 
 @dataclass(frozen=True, slots=True)

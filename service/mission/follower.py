@@ -29,7 +29,7 @@ ArduPilot's AUTO would resume it; home maps to the first waypoint.
 
 A plain state machine: ``handle(msg)`` for every message from the autopilot link,
 ``poll(now)`` at the mission poll rate; the build and the path check run on the
-``executor`` (a worker thread), never on the event loop.
+``executor`` (the daemon's worker process, :mod:`..worker`), never on the event loop.
 """
 
 from __future__ import annotations
@@ -264,7 +264,7 @@ class AutopilotMission:
 
 @dataclass(frozen=True, slots=True)
 class _Job:
-    """Build and check one downloaded mission (pure: runs in a worker thread)."""
+    """Build and check one downloaded mission (pure and picklable: runs in a worker process)."""
 
     items: tuple[MissionItem, ...]
     seq: int | None

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -40,7 +41,7 @@ from neurotrack.waypoints import (
 from .model import Mission
 from .protocol import CMD_DO_CHANGE_SPEED, RESULT_INVALID_PARAM2, RESULT_NO_SPACE
 
-__all__ = ["RESULT_INVALID", "START_MARGIN_NODES", "PathProblem", "path_problem"]
+__all__ = ["RESULT_INVALID", "START_MARGIN_NODES", "PathCheck", "PathProblem", "path_problem"]
 
 RESULT_INVALID = mavlink2.MAV_MISSION_INVALID  # 5
 #: Nodes kept free for the rover's first leg and start-up turn (measured: a takeover
@@ -79,6 +80,23 @@ def path_problem(mission: Mission, limits: PathLimits,
         length_m = _polyline_m(points)
         return RESULT_NO_SPACE, str(PathBudgetError(nodes, budget, length_m))
     return None
+
+
+@dataclass(frozen=True, slots=True)
+class PathCheck:
+    """:func:`path_problem` with fixed settings: a picklable check (a worker process runs it).
+
+    Attributes:
+        limits: the daemon's path limits (config ``path``).
+        max_speed_mps: the fastest a DO_CHANGE_SPEED may ask for [m/s].
+    """
+
+    limits: PathLimits
+    max_speed_mps: float = math.inf
+
+    def __call__(self, mission: Mission) -> PathProblem | None:
+        """Why ``mission``'s path cannot be built (see :func:`path_problem`), or None."""
+        return path_problem(mission, self.limits, max_speed_mps=self.max_speed_mps)
 
 
 def _distinct(points: tuple[tuple[float, float], ...]) -> int:

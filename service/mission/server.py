@@ -198,7 +198,7 @@ class MissionServer:
         timeouts: the mission guide's timeouts and retries.
         check: called with a complete upload's mission before it is stored; returns
             None to accept it or (MISSION_ACK result, reason) to refuse it.
-        executor: where ``check`` runs (a worker thread in the daemon: it may take
+        executor: where ``check`` runs (the daemon's worker process: it may take
             tens of milliseconds); None = inline, answered at once.
         save_executor: where the store writes run (the daemon: a worker thread, as an
             fsync can take tens of milliseconds on an SD card); None = inline. Writes

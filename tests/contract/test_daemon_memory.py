@@ -8,7 +8,7 @@ Both run on one :class:`~tests.virtual_time.VirtualTimeLoop`: idle waits are ski
 and the loop's own CPU time counts ``CPU_SCALE`` times over, so a tick that computes
 too long is still late, but a busy machine delaying this process in real time is not
 seen at all (on the 8x real clock these tests saw stale poses that no rover would:
-`make test` failed under load). Paths are built in the daemon's worker thread, during
+`make test` failed under load). Paths are built in the daemon's worker process, during
 which loop time runs ahead; waits are bounded in loop seconds and in real seconds.
 """
 
@@ -35,6 +35,7 @@ from neurotrack.service.mission.model import Mission, build_mission
 from neurotrack.service.mission.protocol import MissionItem
 from neurotrack.service.mission.store import MissionStore
 from neurotrack.service.transports.memory import MemoryVehicle
+from neurotrack.service.worker import PathWorker
 
 from neurotrack.geometry import Command, Pose
 from neurotrack.waypoints import WaypointPath
@@ -130,7 +131,7 @@ class Harness:
 @contextlib.asynccontextmanager
 async def running(config: Config, name: str, *, operator_engages: bool = True,
                   left_engaged: bool = False, start: Pose | None = None,
-                  ) -> AsyncIterator[Harness]:
+                  path_worker: PathWorker | None = None) -> AsyncIterator[Harness]:
     """The daemon and the fake rover running on the loop's clock; stopped on the way out.
 
     Args:
@@ -140,12 +141,13 @@ async def running(config: Config, name: str, *, operator_engages: bool = True,
         left_engaged: the vehicle is GUIDED and armed before the daemon starts (a
             daemon restarted mid-mission).
         start: the rover's pose (default the origin, facing east).
+        path_worker: the daemon's (default: its own worker process).
     """
     clock = LoopClock()
     rover = FakeRover(MemoryVehicle(name, clock), guided=left_engaged)
     if start is not None:
         rover.x, rover.y, rover.theta = start.x, start.y, start.theta
-    daemon = Daemon(config, clock)
+    daemon = Daemon(config, clock, path_worker=path_worker)
     stop, rover_stop = asyncio.Event(), asyncio.Event()
     rover_task = asyncio.create_task(rover.run(clock, rover_stop))
     task = asyncio.create_task(daemon.run(stop))
