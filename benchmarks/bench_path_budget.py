@@ -18,8 +18,9 @@ Rows, in this process (tracemalloc peak = memory allocated by the step):
 Then the real thing: ``neurotrack sim`` + ``neurotrack run --auto-engage`` over UDP
 loopback (50 Hz), tracking a short mission; ``neurotrack upload`` sends the
 2000-item mission; reported: upload time (COUNT to verified download), the
-daemon's peak RSS growth, and missed ticks (from the run log's tick times) from
-the upload until 3 s after it, which covers the daemon's path build.
+daemon's peak RSS growth, its path worker process's peak RSS, and missed ticks
+(from the run log's tick times) from the upload until 3 s after it, which covers
+the daemon's path build.
 
     python benchmarks/bench_path_budget.py [--no-daemon]
 """
@@ -167,6 +168,12 @@ def _status_kb(pid: int, field: str) -> int:
     raise KeyError(field)
 
 
+def _worker_hwm_kb(pid: int) -> int:
+    """Peak RSS of the daemon's children (its path worker process) [kB], 0 without any."""
+    children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    return sum(_status_kb(int(child), "VmHWM") for child in children)
+
+
 def _tick_times(state: Path) -> list[float]:
     runs = sorted((state / "runs").glob("run-*.csv"))
     if not runs:
@@ -227,6 +234,7 @@ def daemon_rows(work: Path, label: str, config: str | None) -> list[str]:
         upload_s = time.monotonic() - began
         time.sleep(3.0)
         hwm1 = _status_kb(daemon.pid, "VmHWM")
+        worker_kb = _worker_hwm_kb(daemon.pid)
         times = _tick_times(state)[ticks_before:]
     finally:
         _stop(daemon)
@@ -240,7 +248,8 @@ def daemon_rows(work: Path, label: str, config: str | None) -> list[str]:
     return [
         f"| upload (daemon, {label}) | 2000 items | exit {done.returncode}: {outcome} "
         f"| {upload_s:.2f} s "
-        f"| peak RSS +{max(0, hwm1 - max(rss0, hwm0)) / 1e3:.1f} MB |",
+        f"| peak RSS +{max(0, hwm1 - max(rss0, hwm0)) / 1e3:.1f} MB; worker process peak "
+        f"RSS {worker_kb / 1e3:.1f} MB |",
         f"| ticks during it | {len(times)} ticks, {len(times) / RATE_HZ:.1f} s at {RATE_HZ:g} Hz "
         f"| {missed} missed, longest gap {max(gaps) * 1e3:.1f} ms | - | - |",
     ]
