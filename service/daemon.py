@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import logging
 import math
 import time
@@ -469,6 +470,11 @@ class Daemon:
             # says what is awaited), so READY=1 and the ground-station endpoint come
             # at once and a late autopilot never fails the service's start.
             await self._open()
+            # What start-up made (modules, links, the stored mission) lives as long as
+            # the daemon: kept out of the collector's full passes, which walk every
+            # tracked object on the loop (61 ms, 2 missed ticks, during a 2000-item
+            # upload without this; benchmarks/bench_path_budget.py).
+            gc.freeze()
             self.notifier.ready(self._status_text())
             _log.info("event=ready rate_hz=%g controller=%s", self.config.loop.rate_hz,
                       self.config.controller.type)
