@@ -18,7 +18,8 @@ Rows, in this process (tracemalloc peak = memory allocated by the step):
 Then the real thing: ``neurotrack sim`` + ``neurotrack run --auto-engage`` over UDP
 loopback (50 Hz), tracking a short mission; ``neurotrack upload`` sends the
 2000-item mission; reported: upload time (COUNT to verified download), the
-daemon's peak RSS growth, its path worker process's peak RSS, and missed ticks
+daemon's peak RSS growth, its children's peak RSS (the path worker process, then
+multiprocessing's resource tracker), and missed ticks
 (from the run log's tick times) from the upload until 3 s after it, which covers
 the daemon's path build.
 
@@ -168,10 +169,11 @@ def _status_kb(pid: int, field: str) -> int:
     raise KeyError(field)
 
 
-def _worker_hwm_kb(pid: int) -> int:
-    """Peak RSS of the daemon's children (its path worker process) [kB], 0 without any."""
+def _children_hwm_kb(pid: int) -> list[int]:
+    """Peak RSS of each of the daemon's children [kB], largest first: its path worker
+    process and multiprocessing's resource tracker."""
     children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
-    return sum(_status_kb(int(child), "VmHWM") for child in children)
+    return sorted((_status_kb(int(child), "VmHWM") for child in children), reverse=True)
 
 
 def _tick_times(state: Path) -> list[float]:
@@ -234,7 +236,7 @@ def daemon_rows(work: Path, label: str, config: str | None) -> list[str]:
         upload_s = time.monotonic() - began
         time.sleep(3.0)
         hwm1 = _status_kb(daemon.pid, "VmHWM")
-        worker_kb = _worker_hwm_kb(daemon.pid)
+        children_kb = _children_hwm_kb(daemon.pid)
         times = _tick_times(state)[ticks_before:]
     finally:
         _stop(daemon)
@@ -248,8 +250,8 @@ def daemon_rows(work: Path, label: str, config: str | None) -> list[str]:
     return [
         f"| upload (daemon, {label}) | 2000 items | exit {done.returncode}: {outcome} "
         f"| {upload_s:.2f} s "
-        f"| peak RSS +{max(0, hwm1 - max(rss0, hwm0)) / 1e3:.1f} MB; worker process peak "
-        f"RSS {worker_kb / 1e3:.1f} MB |",
+        f"| peak RSS +{max(0, hwm1 - max(rss0, hwm0)) / 1e3:.1f} MB; its children's peak RSS "
+        f"{' + '.join(f'{kb / 1e3:.1f}' for kb in children_kb) or '0'} MB |",
         f"| ticks during it | {len(times)} ticks, {len(times) / RATE_HZ:.1f} s at {RATE_HZ:g} Hz "
         f"| {missed} missed, longest gap {max(gaps) * 1e3:.1f} ms | - | - |",
     ]
