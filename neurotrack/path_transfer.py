@@ -4,9 +4,9 @@ The daemon builds waypoint paths in a worker process (``neurotrack.service.worke
 so a path is pickled there and loaded on the daemon's side. A
 :class:`~neurotrack.waypoints.WaypointPath` keeps its per-tick tables as plain Python
 floats (numpy indexing costs ~1 us a query, see ``WaypointPath.__init__``); pickled
-as they are, a 150 000-sample path is 15 MB of float objects that takes ~80 ms to
+as they are, a 138 000-sample path is 25 MB of float objects that took 120-131 ms to
 load, a stall of several control ticks. :class:`PathTables` holds the same numbers as
-numpy arrays only (~9 MB for 82 000 samples, loaded in ~4 ms: one copy per array),
+numpy arrays only (16 MB, loaded in 2-3 ms: one copy per array),
 and ``WaypointPath.assemble(tables)`` makes the plain-float tables from them in
 steps of a few thousand rows, which the daemon spreads over its ticks. Every number
 is the one the worker computed, so the path answers every query exactly as the one

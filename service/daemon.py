@@ -101,8 +101,8 @@ REBOOT_GAP_S = 1.5  # clock seconds without a heartbeat (10 Hz asked, 1 Hz after
 FOLLOWING = ("mission.source is autopilot: the daemon drives the autopilot's own mission; "
              "upload to the autopilot (1/1) and set its current item there")
 #: Real seconds of a tick spent turning a built path's arrays into its per-tick tables
-#: (``WaypointPath.assemble``, chunks well under 1 ms): a 150 000-sample path takes
-#: ~70 ms, spread over the ticks so none is late (a tick's own work is ~1 ms of 20).
+#: (``WaypointPath.assemble``, chunks under 1 ms): a 138 000-sample path took 54-129 ms,
+#: spread over the ticks so none is late (docs/RELIABILITY.md, "Path budget").
 PATH_LOAD_SLICE_S = 0.003
 MISSION_CLOCK = time.monotonic  # the mission server's time: real seconds (see below)
 # A state change is logged at the level its STATUSTEXT severity means.

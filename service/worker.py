@@ -3,8 +3,8 @@
 Why a process. A path build for a 2000-item mission takes ~0.2 s of CPU. In a worker
 thread it held the GIL in turns with the event loop, and every system call the loop
 made in a tick (sending the setpoint, telemetry, the run log) gave the GIL away and
-waited up to a switch interval to get it back: 3 missed ticks (gaps of 72-75 ms at
-50 Hz) while a 2000-item mission was uploaded and built, on an idle machine
+waited up to a switch interval to get it back: 2 and 6 missed ticks (gaps of 57 and
+93 ms at 50 Hz) while a 2000-item mission was uploaded and built, at load 1
 (docs/RELIABILITY.md, "Path budget"). A process has its own GIL; only what crosses
 the boundary costs the daemon anything: the request pickled, the answer unpickled
 (a path as arrays only, :mod:`neurotrack.path_transfer`).
