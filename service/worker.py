@@ -39,6 +39,7 @@ import functools
 import importlib
 import logging
 import multiprocessing
+import multiprocessing.connection
 import os
 import pickle
 import resource
@@ -104,6 +105,10 @@ def _init_worker(headroom_b: int | None) -> None:
     # SIGINT goes to the whole process group on Ctrl-C: the daemon decides when the
     # worker ends (shutdown), not the terminal.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = multiprocessing.parent_process()
+    if parent is not None and parent.sentinel is not None:
+        threading.Thread(target=_exit_with, args=(parent.sentinel,), name="parent-watch",
+                         daemon=True).start()
     for name in _PRELOAD:
         importlib.import_module(name)
     if headroom_b is None:
@@ -119,6 +124,15 @@ def _init_worker(headroom_b: int | None) -> None:
         _WORKER["memory_limit"] = f"none: {type(exc).__name__}: {exc}"
     else:
         _WORKER["memory_limit"] = f"{limit_b / 1e9:.2f} GB"
+
+
+def _exit_with(sentinel: int) -> None:
+    """(In the worker) end this process once the daemon's has ended (``sentinel`` is
+    readable then). Without it a daemon killed with SIGKILL left its worker waiting
+    for work forever (the pool's queue is open in the worker too, so it sees no EOF);
+    under systemd the unit's cgroup is killed anyway, elsewhere nothing else would."""
+    multiprocessing.connection.wait([sentinel])
+    os._exit(0)
 
 
 def _info() -> WorkerInfo:

@@ -169,3 +169,26 @@ def test_a_worker_that_cannot_start_leaves_the_work_to_a_thread(tmp_path: Path) 
     assert done.returncode == 0, done.stderr
     assert "verdict False True" in done.stdout
     assert "event=path_worker_unavailable" in done.stderr
+
+
+def test_a_worker_ends_when_the_process_that_started_it_is_killed(tmp_path: Path) -> None:
+    script = tmp_path / "owner.py"
+    script.write_text(
+        "import os, sys, time\n"
+        "from neurotrack.service.worker import PathWorker\n"
+        "if __name__ == '__main__':\n"
+        "    worker = PathWorker()\n"
+        "    print(worker.submit(os.getpid).result(60), flush=True)\n"
+        "    time.sleep(120)\n")
+    with subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE,
+                          text=True) as owner:
+        try:
+            assert owner.stdout is not None
+            pid = int(owner.stdout.readline())
+        finally:
+            owner.kill()  # SIGKILL: no shutdown, no atexit
+            owner.wait(RESULT_S)
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and Path(f"/proc/{pid}").exists():
+        time.sleep(0.05)
+    assert not Path(f"/proc/{pid}").exists(), "the worker outlived the process that started it"
