@@ -525,7 +525,8 @@ def _drive_on_the_reference(speed_lag_s: float) -> list[tuple[float, float]]:
     loop = ControlLoop(poses=PoseGate(PARAMS),
                        safety=SafetyMonitor(PARAMS, engagement=operator_engaging()),
                        reference=MissionReference(PathLimits(cruise_speed_mps=0.8), max_lead_m=1.0),
-                       tracker=FeedForward(), limiter=CommandLimiter(RoverLimits(1.0, 1.0, 1.5, 3.0)),
+                       tracker=FeedForward(),
+                       limiter=CommandLimiter(RoverLimits(1.0, 1.0, 1.5, 3.0)),
                        speed_lag_s=speed_lag_s)
     loop.set_mission([(10.0, 0.0)], 0)
     clock = FakeClock(100.0)
