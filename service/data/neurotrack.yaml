@@ -101,9 +101,9 @@ limits:
   max_yaw_accel_rad_s2: 3.0
   # How long the vehicle's speed trails a change of its command [s]. The command
   # leads the reference's deceleration by it, so a stop ends at its waypoint, not
-  # that far past (ArduPilot's SITL rovers: ~0.3 s; docs/ARDUPILOT.md, "The stop").
+  # that far past (ArduPilot's SITL rovers: 0.35-0.45 s; docs/ARDUPILOT.md, "The stop").
   # 0: no lead. The daemon never commands reverse, so an overrun is not driven back.
-  speed_lag_s: 0.3
+  speed_lag_s: 0.4
   # Can the vehicle turn in place? auto: the daemon reads the autopilot's
   # SERVO1_FUNCTION and SERVO3_FUNCTION (PARAM_REQUEST_READ) and logs
   # event=steering_detected: left/right throttles (73/74) = skid, a steering servo
