@@ -46,9 +46,10 @@ rate, drops or stalls. The path is :attr:`~ReferenceGovernor.done` only when
 every waypoint has been reached in order, the robot's last pose is within
 ``arrival_tolerance_m`` of the last point or past the finish line through it
 (the line across the path's heading there), and the reference has arrived there.
-The finish line is ArduPilot's own rule for a waypoint overrun: the daemon never
-reverses (its command limiter), so a rover that overran the end is finished where
-it stands rather than left waiting at v = 0.
+The finish line is ArduPilot's own rule for a waypoint overrun: the daemon does not
+back a rover that faces along its path up to it (``service/control/tick.py``), so
+a rover that overran the end is finished where it stands rather than left waiting
+at v = 0.
 
 Per-waypoint radii and holds. A path built with waypoint options carries an
 acceptance radius per waypoint (``path.waypoint_accept_m``, the tolerance above

@@ -4,18 +4,9 @@
 command to send, and remembers it (nobody else keeps the last command):
 
     TRACKING   the tracker's command (zero without one), clamped to the rover's
-               limits and to forward motion, its change per tick limited by their
-               accelerations
+               limits, its change per tick limited by their accelerations
     STOPPING   the last command ramped toward zero at the stop decelerations
     IDLE, HOLDING  zero
-
-Forward only: every path is driven forwards (its speed is never negative), so a
-rover that got ahead of its reference waits for it at v = 0 instead of backing up,
-as ArduPilot's AUTO never reverses to a waypoint unless a mission item says so.
-The paper's law asks for reverse when the along-track error is negative; the place
-that happened was the end of a mission, where a rover that overran the stopped
-reference by centimetres was sent back at up to 0.11 m/s and, on ArduPilot's SITL
-car, rolled backwards for seconds after the stop (docs/ARDUPILOT.md, "The stop").
 
 A non-finite command never leaves: it becomes zero and is counted. This is the
 line PX4's rover modules draw after the controller (``RoverDifferential.cpp``:
@@ -36,10 +27,6 @@ _ZERO_EPS = 1e-6  # a ramp this close to zero is zero
 
 def _toward_zero(value: float, step: float) -> float:
     return 0.0 if abs(value) <= step else value - math.copysign(step, value)
-
-
-def _forward(cmd: Command) -> Command:
-    return cmd if cmd.v >= 0.0 else Command(0.0, cmd.w)
 
 
 class CommandLimiter:
@@ -90,7 +77,7 @@ class CommandLimiter:
         if state is State.TRACKING:
             wanted = STOP if wanted is None else wanted  # no command yet: slew toward zero
             if wanted.is_finite():
-                cmd = self._slew(_forward(clamp_command(self.limits, wanted)), last, dt_s)
+                cmd = self._slew(clamp_command(self.limits, wanted), last, dt_s)
             else:
                 self.non_finite += 1
                 cmd = STOP  # never a non-finite value on the wire, not even slewed

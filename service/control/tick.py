@@ -21,12 +21,20 @@ through :class:`ControlSurface`. No asyncio, no I/O: the fixed-rate pump
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
 from neurotrack.controllers import Tracker
-from neurotrack.geometry import Command, DesiredState, Pose, TrackingError, tracking_error
+from neurotrack.geometry import (
+    Command,
+    DesiredState,
+    Pose,
+    TrackingError,
+    tracking_error,
+    wrap_angle,
+)
 from neurotrack.rover import RoverLimits
 from neurotrack.waypoints import PathLimits, WaypointOptions, WaypointPath
 
@@ -138,6 +146,26 @@ class ControlSurface(Protocol):
 
 
 _Tracked = tuple[DesiredState | None, Command | None, float | None]
+
+
+def _no_backing_up(wanted: Command, pose: Pose, desired: DesiredState) -> Command:
+    """The tracker's command, but never reverse while the rover faces along the path
+    (a non-finite one is left to the limiter, which counts it).
+
+    Every path is driven forwards; the paper's law asks for reverse whenever the
+    along-track error is negative. Where that happened was the end of a mission: a
+    rover that overran the stopped reference by centimetres was sent back at up to
+    0.11 m/s and, on ArduPilot's SITL car, rolled backwards for seconds after the stop
+    (docs/ARDUPILOT.md, "The stop"). So a rover within 90 degrees of the path's
+    heading that got ahead of its reference waits for it at v = 0 (and the governor
+    finishes one past the end's finish line). Facing away from the path, the reverse
+    is kept: it is how a car, which cannot turn on the spot, gets its heading back (at
+    2 m/s a wide corner left the SITL car 107 degrees off, and a forward-only car
+    stood there for good).
+    """
+    if not wanted.v < 0.0 or abs(wrap_angle(desired.theta - pose.theta)) > 0.5 * math.pi:
+        return wanted
+    return Command(0.0, wanted.w)
 
 
 class ControlLoop:
@@ -379,6 +407,7 @@ class ControlLoop:
             wanted = self.tracker.step(pose, step.desired, dt)
             if self.speed_lag_s > 0.0 and step.accel_mps2 < 0.0:  # a stop's lead
                 wanted = Command(wanted.v + self.speed_lag_s * step.accel_mps2, wanted.w)
+            wanted = _no_backing_up(wanted, pose, step.desired)
         except ValueError as exc:
             self._step_faults += 1
             _log.error("event=controller_fault error=%r", str(exc))

@@ -102,7 +102,8 @@ limits:
   # How long the vehicle's speed trails a change of its command [s]. The command
   # leads the reference's deceleration by it, so a stop ends at its waypoint, not
   # that far past (ArduPilot's SITL rovers: 0.35-0.45 s; docs/ARDUPILOT.md, "The stop").
-  # 0: no lead. The daemon never commands reverse, so an overrun is not driven back.
+  # 0: no lead. An overrun is not driven back: a rover facing along its path is
+  # never commanded in reverse.
   speed_lag_s: 0.4
   # Can the vehicle turn in place? auto: the daemon reads the autopilot's
   # SERVO1_FUNCTION and SERVO3_FUNCTION (PARAM_REQUEST_READ) and logs

@@ -394,6 +394,24 @@ def test_the_daemon_never_commands_reverse_a_rover_ahead_of_its_reference_waits(
         assert a.v - b.v <= 1.0 * DT + 1e-12
 
 
+def test_a_rover_facing_away_from_the_path_may_still_reverse_to_turn_back() -> None:
+    # 107 degrees off after a wide corner: a car cannot turn on the spot, so the law's
+    # reverse is how it gets its heading back (forward-only stood it still for good).
+    loop, clock = _control(Command(0.5, 0.2))
+    _run(loop, clock, 60)  # on the path, facing along it
+    tracker = loop.tracker
+    assert isinstance(tracker, ScriptedTracker)
+    tracker.command = Command(-0.3, 0.5)
+    sched = RateScheduler(50.0, clock.now())
+    cmds = []
+    for _ in range(60):
+        loop.on_vehicle(VehicleStatus(True, True, "GUIDED", clock.now()))
+        loop.on_pose(PoseSample(Pose(0.0, 0.0, math.radians(107.0)), clock.now()))
+        cmds.append(loop.tick(sched.on_wake(clock.now())).command)
+        clock.advance(DT)
+    assert cmds[-1] == Command(-0.3, 0.5)
+
+
 def test_a_pose_that_stops_updating_holds_the_last_command_instead_of_chasing_it() -> None:
     tracker = ScriptedTracker(Command(0.5, 0.2))
     clock = FakeClock(100.0)
