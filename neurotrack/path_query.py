@@ -129,9 +129,6 @@ class ChordIndex:
                                    lo_y[part].tolist(), hi_y[part].tolist(), strict=True))
             yield
 
-    def _key(self, ix: NDArray[np.int64], iy: NDArray[np.int64]) -> NDArray[np.int64]:
-        return _key(ix, iy)
-
     def nearest(self, x: float, y: float, chords: NDArray[np.int64]) -> tuple[int, float]:
         """(chord index, parameter in [0, 1]) of the nearest among ``chords``."""
         k, u, _ = self._best(x, y, chords)
@@ -200,7 +197,7 @@ class ChordIndex:
             side = np.full(span.size, ring)
             ix = cx + np.concatenate([span, span, -side, side])
             iy = cy + np.concatenate([-side, side, span, span])
-        keys = self._key(ix.astype(np.int64), iy.astype(np.int64))
+        keys = _key(ix.astype(np.int64), iy.astype(np.int64))
         lo = np.searchsorted(self.keys, keys, side="left")
         hi = np.searchsorted(self.keys, keys, side="right")
         hits = [self.chords[a:b] for a, b in zip(lo.tolist(), hi.tolist(), strict=True) if b > a]

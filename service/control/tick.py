@@ -131,7 +131,7 @@ class ControlSurface(Protocol):
     def engage_reason(self, now: float) -> str | None: ...
 
     def retune(self, rover_limits: RoverLimits, safety: SafetyParams, path_limits: PathLimits,
-               max_lead_m: float, speed_lag_s: float = 0.0) -> bool: ...
+               max_lead_m: float, speed_lag_s: float) -> bool: ...
 
     def replace_tracker(self, tracker: Tracker) -> bool: ...
 
@@ -292,7 +292,7 @@ class ControlLoop:
         return self.safety.on_mission(has, origin, absent)
 
     def retune(self, rover_limits: RoverLimits, safety: SafetyParams, path_limits: PathLimits,
-               max_lead_m: float, speed_lag_s: float = 0.0) -> bool:
+               max_lead_m: float, speed_lag_s: float) -> bool:
         """New limits and path settings, between ticks (a parameter changed).
 
         The limits and the safety checks use them from the next tick on. A changed path
