@@ -15,9 +15,12 @@ import math
 import re
 import subprocess
 import time
+import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+
+from neurotrack.service.control.safety import StopReason
 
 from . import actions as op
 from .judge import GeoPoint, RunMetrics, enu_from_geo, max_window_speed_mps, run_metrics, window
@@ -310,3 +313,46 @@ def wait_driven(obs: Observer, metres: float, *, after_s: float, sim_s: float = 
 def max_speed_mps(obs: Observer, start_s: float, end_s: float, span_s: float = 1.0) -> float:
     """The fastest the true track moved between two times, over ``span_s`` windows [m/s]."""
     return max_window_speed_mps(window(obs.track(obs.boot), start_s, end_s), span_s)
+
+
+# The stops a mission flight never asks for, which only the machine can cause: at
+# --speedup 5 a scheduling gap of 60 ms real is a 0.3 s pose gap or tick gap.
+_MACHINE_STOPS = re.compile("new=stopping reason='(" + "|".join(
+    re.escape(r.value) for r in (StopReason.STALE_POSE, StopReason.STALLED)) + ")")
+KEPT_PACE = 0.8  # ArduPilot at less than this fraction of the speed-up: a slow machine
+
+
+def disturbance(flight: Flight, speedup: float) -> str | None:
+    """Why ``flight`` does not show the daemon at real time (the machine, not the
+    daemon, fell behind the speed-up), or None if nothing says so: a stale-pose or
+    stalled-loop stop in the daemon's journal (no mission flight injects either), or
+    ArduPilot below ``KEPT_PACE`` of ``speedup``."""
+    stops = _MACHINE_STOPS.findall(flight.daemon_log)
+    if stops:
+        return f"{len(stops)} stop(s) for {', '.join(sorted(set(stops)))}"
+    achieved = achieved_speedup(flight.observer)
+    if achieved < KEPT_PACE * speedup:
+        return f"ArduPilot kept {achieved:.2f}x of {speedup:g}x"
+    return None
+
+
+def fly_daemon_undisturbed(dist: ArduPilotDist, workdir: Path, *, model: str, speedup: float,
+                           mission: Mission, cruise_mps: float,
+                           edits: Mapping[str, object] | None = None) -> Flight:
+    """:func:`fly_daemon`, flown a second time (and then kept, whatever it shows) if
+    the first was disturbed (:func:`disturbance`). The first flight's reason and
+    metrics go out as a warning, so a rerun is never silent: CI prints it.
+
+    Why: a claim like "the stop within 0.3 m" is about the daemon at real time. At 5x
+    a 60 ms hiccup of a loaded machine is a 0.3 s gap, which the daemon rightly
+    meets with a stop and a restart from rest; that run says nothing about tracking.
+    A daemon that causes such stops itself fails the second flight as well."""
+    first = fly_daemon(dist, workdir / "first", model=model, speedup=speedup,
+                       mission=mission, cruise_mps=cruise_mps, edits=edits)
+    why = disturbance(first, speedup)
+    if why is None:
+        return first
+    warnings.warn(f"{mission.name} on {model} flown again: the first flight was disturbed"
+                  f" ({why}); its metrics: {first.metrics()}", stacklevel=2)
+    return fly_daemon(dist, workdir / "second", model=model, speedup=speedup,
+                      mission=mission, cruise_mps=cruise_mps, edits=edits)

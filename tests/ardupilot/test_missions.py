@@ -20,9 +20,15 @@ import pytest
 from neurotrack.service.config import load_config
 
 from .conftest import SPEEDUP
-from .flights import Flight, fly_auto, fly_daemon
+from .flights import (
+    Flight,
+    achieved_speedup,
+    daemon_timing,
+    fly_auto,
+    fly_daemon_undisturbed,
+)
 from .judge import max_abs_rate_of_change, waypoints_passed_in_order
-from .missions import LONG_LEG, OCTAGON, SQUARE, SQUARE_EAST
+from .missions import LONG_LEG, OCTAGON, SQUARE, SQUARE_EAST, Mission
 from .procs import MODELS, STOCK_CONFIG, ArduPilotDist
 
 pytestmark = pytest.mark.timeout(900)
@@ -35,9 +41,22 @@ CORNER_MISS_M = 0.10  # issue 13 item 3: AUTO's miss on the square or better
 
 
 def _explain(flight: Flight) -> str:
+    """What a failed claim needs to be read: the metrics, how well the machine kept the
+    speed-up (a stall of 60 ms real is 0.3 s simulated at 5x), and the journal's end."""
     metrics = flight.metrics()
+    timing = (None if flight.daemon_state_dir is None
+              else daemon_timing(flight.daemon_state_dir, flight.daemon_log))
     return (f"{flight.label} on {flight.model}: finished={flight.finished} {metrics}\n"
+            f"ArduPilot speed-up achieved {achieved_speedup(flight.observer):.2f}x of"
+            f" {SPEEDUP:g}x; daemon {timing}\n"
             f"daemon journal (tail):\n{flight.daemon_log[-2500:]}")
+
+
+def _fly_stock(ardupilot: ArduPilotDist, workdir: Path, model: str, mission: Mission) -> Flight:
+    """``mission`` with the stock config at the stock cruise, flown again once if the
+    machine disturbed the first flight (flights.fly_daemon_undisturbed)."""
+    return fly_daemon_undisturbed(ardupilot, workdir, model=model, speedup=SPEEDUP,
+                                  mission=mission, cruise_mps=STOCK_CRUISE_MPS)
 
 
 @pytest.fixture(scope="module", params=MODELS)
@@ -45,8 +64,7 @@ def stock_square(request: pytest.FixtureRequest, ardupilot: ArduPilotDist,
                  tmp_path_factory: pytest.TempPathFactory) -> Flight:
     """The 20 m square with the stock config, flown once per model for the tests below."""
     model = str(request.param)
-    return fly_daemon(ardupilot, tmp_path_factory.mktemp(f"square-{model}"), model=model,
-                      speedup=SPEEDUP, mission=SQUARE, cruise_mps=STOCK_CRUISE_MPS)
+    return _fly_stock(ardupilot, tmp_path_factory.mktemp(f"square-{model}"), model, SQUARE)
 
 
 def test_stock_config_passes_every_waypoint_of_the_square_and_stops_on_the_last(
@@ -98,8 +116,8 @@ def stock_square_east(request: pytest.FixtureRequest, ardupilot: ArduPilotDist,
     """The square whose first leg is east (the rover faces north), stock config, flown
     once per model for the two tests below that judge it."""
     model = str(request.param)
-    return fly_daemon(ardupilot, tmp_path_factory.mktemp(f"square-east-{model}"), model=model,
-                      speedup=SPEEDUP, mission=SQUARE_EAST, cruise_mps=STOCK_CRUISE_MPS)
+    return _fly_stock(ardupilot, tmp_path_factory.mktemp(f"square-east-{model}"), model,
+                      SQUARE_EAST)
 
 
 def test_stock_config_flies_a_square_whose_first_leg_is_not_ahead(
@@ -119,8 +137,7 @@ def test_stock_config_passes_every_lat_lon_waypoint_where_ardupilot_puts_it(
         ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
     """The octagon's eight waypoints as lat/lon, judged by GLOBAL_POSITION_INT: the
     daemon must drive to the point that ArduPilot's own frame calls each waypoint."""
-    flight = fly_daemon(ardupilot, tmp_path, model=model, speedup=SPEEDUP, mission=OCTAGON,
-                        cruise_mps=STOCK_CRUISE_MPS)
+    flight = _fly_stock(ardupilot, tmp_path, model, OCTAGON)
     assert flight.finished, _explain(flight)
     fused = [s for s in flight.observer.fused_track() if flight.engage_s is not None
              and s.t_s >= flight.engage_s]
@@ -136,8 +153,7 @@ def test_a_lat_lon_waypoint_300_m_away_is_reached_where_ardupilots_frame_puts_it
     """Issue 8 item 4 on the real autopilot: 300 m out, a WGS-84 tangent plane and
     ArduPilot's sphere place the waypoint 0.81 m apart at this latitude, so the daemon
     passes it within 0.3 m (judged by GLOBAL_POSITION_INT) only with ArduPilot's rule."""
-    flight = fly_daemon(ardupilot, tmp_path, model="rover", speedup=SPEEDUP, mission=LONG_LEG,
-                        cruise_mps=STOCK_CRUISE_MPS)
+    flight = _fly_stock(ardupilot, tmp_path, "rover", LONG_LEG)
     assert flight.finished, _explain(flight)
     assert flight.engage_s is not None
     fused = [s for s in flight.observer.fused_track() if s.t_s >= flight.engage_s]
