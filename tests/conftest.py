@@ -57,12 +57,20 @@ def pytest_runtest_logreport(report: pytest.TestReport) -> None:
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter,
                             config: pytest.Config) -> None:
     """One line of time per tier (for CI's budget; docs/ARDUPILOT.md quotes the tier's),
-    and the fault matrix measured by the SITL tests that ran (if any did)."""
+    the ArduPilot flights flown a second time and why, and the fault matrix measured
+    by the SITL tests that ran (if any did)."""
     import sys
 
     if _tier_seconds:
         terminalreporter.write_line("time per tier: " + ", ".join(
             f"{tier} {seconds:.0f} s" for tier, seconds in sorted(_tier_seconds.items())))
+    flights = sys.modules.get("tests.ardupilot.flights")
+    reflown = getattr(flights, "REFLOWN", None)
+    if reflown:
+        terminalreporter.write_sep("=", "ArduPilot flights flown again (the machine disturbed"
+                                        " the first)")
+        for line in reflown:
+            terminalreporter.write_line(line)
     matrix = sys.modules.get("tests.sitl.faultmatrix")
     rows = getattr(matrix, "ROWS", None)
     if matrix is None or not rows:

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import logging
 import math
 import re
 import subprocess
 import time
-import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +28,8 @@ from .missions import Mission
 from .observer import Observer
 from .procs import ArduPilotDist, ArduRover, DaemonProcess
 from .wiretap import Wiretap
+
+_log = logging.getLogger(__name__)
 
 FINISH_RADIUS_M = 1.5  # a waypoint counts as visited (for the finish wait) within this
 STILL_S = 3.0  # standing still this long after the last waypoint ends a run [sim s]
@@ -320,6 +322,9 @@ def max_speed_mps(obs: Observer, start_s: float, end_s: float, span_s: float = 1
 _MACHINE_STOPS = re.compile("new=stopping reason='(" + "|".join(
     re.escape(r.value) for r in (StopReason.STALE_POSE, StopReason.STALLED)) + ")")
 KEPT_PACE = 0.8  # ArduPilot at less than this fraction of the speed-up: a slow machine
+#: One line per flight flown again, and why: the session's summary prints them
+#: (tests/conftest.py), so a second flight is never silent.
+REFLOWN: list[str] = []
 
 
 def disturbance(flight: Flight, speedup: float) -> str | None:
@@ -341,7 +346,8 @@ def fly_daemon_undisturbed(dist: ArduPilotDist, workdir: Path, *, model: str, sp
                            edits: Mapping[str, object] | None = None) -> Flight:
     """:func:`fly_daemon`, flown a second time (and then kept, whatever it shows) if
     the first was disturbed (:func:`disturbance`). The first flight's reason and
-    metrics go out as a warning, so a rerun is never silent: CI prints it.
+    metrics go to ``REFLOWN`` and the log, so a rerun is never silent: the test
+    session's summary prints them.
 
     Why: a claim like "the stop within 0.3 m" is about the daemon at real time. At 5x
     a 60 ms hiccup of a loaded machine is a 0.3 s gap, which the daemon rightly
@@ -352,7 +358,9 @@ def fly_daemon_undisturbed(dist: ArduPilotDist, workdir: Path, *, model: str, sp
     why = disturbance(first, speedup)
     if why is None:
         return first
-    warnings.warn(f"{mission.name} on {model} flown again: the first flight was disturbed"
-                  f" ({why}); its metrics: {first.metrics()}", stacklevel=2)
+    line = (f"{mission.name} on {model}, {workdir.name}: {why}; the first flight's"
+            f" metrics: {first.metrics()}")
+    REFLOWN.append(line)
+    _log.warning("event=flight_reflown %s", line)
     return fly_daemon(dist, workdir / "second", model=model, speedup=speedup,
                       mission=mission, cruise_mps=cruise_mps, edits=edits)
