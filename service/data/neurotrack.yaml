@@ -101,10 +101,11 @@ limits:
   max_yaw_accel_rad_s2: 3.0
   # How long the vehicle's speed trails a change of its command [s]. The command
   # leads the reference's deceleration by it, so a stop ends at its waypoint, not
-  # that far past (ArduPilot's SITL rovers: 0.35-0.45 s; docs/ARDUPILOT.md, "The stop").
-  # 0: no lead. An overrun is not driven back: a rover facing along its path is
-  # never commanded in reverse.
-  speed_lag_s: 0.4
+  # that far past (ArduPilot's SITL rovers: 0.35-0.45 s, and the SITL car then
+  # coasts ~0.2 m under ATC_STOP_SPEED: 0.5 keeps its stop 0.2 m from the end;
+  # docs/ARDUPILOT.md, "The stop"). 0: no lead. An overrun is not driven back: a
+  # rover facing along its path is never commanded in reverse.
+  speed_lag_s: 0.5
   # Can the vehicle turn in place? auto: the daemon reads the autopilot's
   # SERVO1_FUNCTION and SERVO3_FUNCTION (PARAM_REQUEST_READ) and logs
   # event=steering_detected: left/right throttles (73/74) = skid, a steering servo
