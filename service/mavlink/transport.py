@@ -418,6 +418,13 @@ class MavlinkTransport(Transport):
         """The rate the autopilot accepted for a stream [Hz] (None before, or never)."""
         return self._streams.granted_hz(msg_id)
 
+    def _forget_origin(self) -> None:
+        """Ask for GPS_GLOBAL_ORIGIN again (at the next poll, then every 5 s until it
+        comes) and report it even if unchanged: a rebooted ArduPilot sets a new origin
+        where the rover stands, and sends it only when asked."""
+        self._origin = None
+        self._last_origin_request_s = None
+
     def _maybe_request_origin(self, now: float) -> None:
         if self._origin is not None or self._last_heartbeat_s is None:
             return
@@ -483,6 +490,7 @@ class MavlinkTransport(Transport):
         ):
             self.counters.bump("heartbeat_gaps")
             self._force_streams(now)  # the autopilot came back: it may have rebooted
+            self._forget_origin()
         self._last_heartbeat_s = now
         self._beats.note(mavlink2.MAVLINK_MSG_ID_HEARTBEAT, now)
         mode = int(msg.custom_mode)
@@ -509,6 +517,7 @@ class MavlinkTransport(Transport):
         if last is not None and boot_ms + 1000 < last and not _wrapped(last, boot_ms):
             self.counters.bump("autopilot_reboots")
             self._force_streams(now)  # a rebooted ArduPilot streams at 1 Hz again
+            self._forget_origin()
         self._last_boot_ms = boot_ms
 
     def _new_pose_stamp(self, boot_ms: int) -> bool:
@@ -590,6 +599,8 @@ class MavlinkTransport(Transport):
             int(getattr(msg, "chunk_seq", 0)), now,
         )
         if text is not None:
+            if self._origin is None and "origin set" in text.text:
+                self._last_origin_request_s = None  # ArduPilot's "EKF3 IMU0 origin set": ask now
             self._put(LinkNotice(text.text, text.severity, now))
 
     def _on_command_ack(self, msg: MavMessage, now: float) -> None:

@@ -218,8 +218,9 @@ class Mission:
             waypoint unless changed.
         local_int_scale: counts per metre for local x/y in MISSION_ITEM_INT replies;
             None: send local items as MISSION_ITEM (floats).
-        origin_lat_deg: latitude of the origin global items were converted around
-            [deg]; None if the mission has no driven global item.
+        origin_lat_deg: latitude of the autopilot's origin the driven waypoints are
+            placed around [deg]: global items were converted around it, local ones
+            are metres from it; None if it was not known (or nothing is driven).
         origin_lon_deg: longitude of that origin [deg].
     """
 
@@ -305,29 +306,70 @@ ORIGIN_TOLERANCE_M = 0.01
 
 
 def origin_moved_m(mission: Mission, origin: GlobalOrigin) -> float:
-    """How far ``origin`` lies from the one the mission's global waypoints were
-    converted around [m]; 0 for a mission without driven global waypoints."""
-    if mission.origin_lat_deg is None or mission.origin_lon_deg is None:
-        return 0.0
-    dx, dy = latlon_to_enu(origin.lat_deg, origin.lon_deg, mission.origin_lat_deg,
-                           mission.origin_lon_deg)
+    """How far ``origin`` lies from the one the mission's waypoints are placed
+    around [m]; 0 for a mission that has none recorded."""
+    dx, dy = _origin_shift(mission, origin)
     return math.hypot(dx, dy)
 
 
+def _origin_shift(mission: Mission, origin: GlobalOrigin) -> tuple[float, float]:
+    """Where the mission's recorded origin lies in ``origin``'s local frame (ENU) [m];
+    (0, 0) if it has none recorded."""
+    if mission.origin_lat_deg is None or mission.origin_lon_deg is None:
+        return 0.0, 0.0
+    return latlon_to_enu(mission.origin_lat_deg, mission.origin_lon_deg, origin.lat_deg,
+                         origin.lon_deg)
+
+
+def needs_origin_recorded(mission: Mission) -> bool:
+    """True for a mission that drives local waypoints with no origin recorded (it was
+    accepted before the autopilot's origin was known): the first origin heard is the
+    one its metres are from."""
+    return mission.origin_lat_deg is None and any(
+        it.is_waypoint and not it.is_global for it in mission.items
+    ) and bool(mission.waypoint_seqs)
+
+
 def reconvert(mission: Mission, origin: GlobalOrigin) -> Mission:
-    """The same mission converted around a new origin, so its global waypoints stay
-    where they are on Earth (local ones are relative to the origin by definition).
+    """The same mission placed around a new origin (an EKF origin reset, or the new
+    origin an autopilot sets where it boots again), so every waypoint stays where it
+    is on Earth: global ones converted again from their latitude and longitude, local
+    ones moved by the shift between the two origins. Local waypoints are metres from
+    the origin *that was the autopilot's when they were accepted*; driven unmoved
+    after a reboot mid-mission they would all lie as far off as the rover had driven.
 
     A mission that no longer fits (a waypoint beyond MAX_RANGE_M of the new origin)
     keeps its items, for download, but has no waypoints to drive.
     """
+    dx, dy = _origin_shift(mission, origin)
     try:
         fresh = build_mission(mission.items, origin, mission.local_int_scale)
+        by_seq = dict(zip(mission.waypoint_seqs, mission.waypoints_enu, strict=True))
+        local = {it.seq for it in mission.items if it.is_waypoint and not it.is_global}
+        points = []
+        for seq, converted in zip(fresh.waypoint_seqs, fresh.waypoints_enu, strict=True):
+            if seq not in local or seq not in by_seq:
+                points.append(converted)
+                continue
+            x, y = by_seq[seq][0] + dx, by_seq[seq][1] + dy
+            if math.hypot(x, y) > MAX_RANGE_M:
+                raise MissionRejectedError(ItemProblem(
+                    RESULT_INVALID_PARAM5_X,
+                    f"item {seq} lies {math.hypot(x, y):.0f} m from the new origin"))
+            points.append((x, y))
     except MissionRejectedError:
         return dataclasses.replace(mission, waypoints_enu=(), waypoint_seqs=(),
                                    origin_lat_deg=origin.lat_deg,
                                    origin_lon_deg=origin.lon_deg)
-    return dataclasses.replace(fresh, start_seq=mission.start_seq)
+    return dataclasses.replace(fresh, waypoints_enu=tuple(points), start_seq=mission.start_seq,
+                               origin_lat_deg=origin.lat_deg, origin_lon_deg=origin.lon_deg)
+
+
+def with_origin(mission: Mission, origin: GlobalOrigin) -> Mission:
+    """``mission`` with ``origin`` recorded as the one its waypoints are placed
+    around, nothing moved (see :func:`needs_origin_recorded`)."""
+    return dataclasses.replace(mission, origin_lat_deg=origin.lat_deg,
+                               origin_lon_deg=origin.lon_deg)
 
 
 def build_mission(
@@ -359,15 +401,15 @@ def build_mission(
             continue
         points.append(_to_enu(item, origin))
         seqs.append(item.seq)
-    driven_global = any(it.is_global and it.is_waypoint for it in items)
+    placed = bool(seqs) and origin is not None  # the origin the waypoints are around
     return Mission(
         items=tuple(items),
         waypoints_enu=tuple(points),
         waypoint_seqs=tuple(seqs),
         start_seq=seqs[0] if seqs else 0,
         local_int_scale=local_int_scale,
-        origin_lat_deg=origin.lat_deg if driven_global and origin else None,
-        origin_lon_deg=origin.lon_deg if driven_global and origin else None,
+        origin_lat_deg=origin.lat_deg if placed and origin else None,
+        origin_lon_deg=origin.lon_deg if placed and origin else None,
     )
 
 

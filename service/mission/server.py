@@ -80,8 +80,10 @@ from .model import (
     MissionRejectedError,
     build_mission,
     check_item_kind,
+    needs_origin_recorded,
     origin_moved_m,
     reconvert,
+    with_origin,
 )
 from .protocol import (
     CMD_DO_SET_MISSION_CURRENT,
@@ -371,13 +373,18 @@ class MissionServer:
         self._downloads = {p: d for p, d in self._downloads.items() if now - d[1] < horizon}
 
     def _follow_origin(self) -> None:
-        """Re-convert a global mission when the autopilot's origin moves (an EKF origin
-        reset, or a different origin after a restart than at upload time), so the
-        rover still drives to the same places on Earth."""
+        """Place the mission around the autopilot's origin when it moves (an EKF origin
+        reset, the new origin a rebooted autopilot sets where it stands, or a different
+        origin after a restart than at upload time), so the rover still drives to the
+        same places on Earth; and record the first origin heard for a local mission
+        accepted before it was known."""
         mission, origin = self._latest, self._origin()
-        if mission is None or origin is None or origin_moved_m(mission, origin) <= (
-            ORIGIN_TOLERANCE_M
-        ):
+        if mission is None or origin is None:
+            return
+        if needs_origin_recorded(mission):
+            self._record_origin(with_origin(mission, origin))
+            return
+        if origin_moved_m(mission, origin) <= ORIGIN_TOLERANCE_M:
             return
         moved_m = origin_moved_m(mission, origin)
         updated = reconvert(mission, origin)
@@ -392,6 +399,21 @@ class MissionServer:
             return updated if self._switch(updated, generation) else None
 
         self._save_then(updated, saved)
+
+    def _record_origin(self, recorded: Mission) -> None:
+        """Store ``recorded`` (the same waypoints, its origin now known) and make it the
+        active mission without handing it on: nothing the rover drives changed."""
+        _log.info("event=mission_origin_recorded lat=%.7f lon=%.7f", recorded.origin_lat_deg,
+                  recorded.origin_lon_deg)
+        generation = next(self._generations)
+
+        def saved(error: MissionStoreError | None) -> Mission | None:
+            if error is not None:  # recorded again at the next poll after a restart
+                _log.error("event=mission_origin_update_failed error=%r", str(error))
+            self._switch(recorded, generation)
+            return None
+
+        self._save_then(recorded, saved)
 
     # ------------------------------------------------------------------ upload
 

@@ -187,8 +187,11 @@ def test_after_an_autopilot_reboot_mid_mission_auto_engage_re_engages_and_finish
     up again the daemon engages (through INITIALISING -> MANUAL, which is ArduPilot
     starting, not a pilot) and drives the mission to its end.
 
-    The mission is the lat/lon one: ArduPilot sets a new EKF origin where the rover
-    stands when it boots again, so only global waypoints still name the same places."""
+    The mission is the lat/lon one. (ArduPilot's SITL restarts its physics at
+    ``--home`` when it reboots: the rover jumps back home and the EKF origin comes
+    back unchanged, so this cannot show an origin moving. A real rover's origin is
+    set where it stands; tests/unit/test_mission_server.py and the transport's
+    contract tests hold the daemon to that case.)"""
     with daemon_rig(ardupilot, tmp_path, model=MODEL, speedup=SPEEDUP, auto_engage=True) as rig:
         obs = rig.observer
         boot = _reboot_mid_mission(rig, auto_engage=True, mission=OCTAGON)

@@ -274,6 +274,21 @@ async def test_global_origin_is_requested_and_reported(make: Make) -> None:
     )
 
 
+async def test_after_a_reboot_the_origin_is_asked_again_and_the_new_one_reported(
+        make: Make) -> None:
+    """ArduPilot sends GPS_GLOBAL_ORIGIN only when asked, and a rebooted one sets a new
+    origin where the rover stands: without asking again the daemon would place every
+    waypoint around the old one."""
+    transport, peer = await make(fake={"stream": True})
+    first_origin = await first(transport, GlobalOrigin)
+    assert first_origin.lat_deg == pytest.approx(-35.363261)
+    await asyncio.sleep(1.2)  # boot time must be > 1 s for a reboot to be told from jitter
+    peer.reboot(origin_e7=(-353632160, 1491652300))  # 5 m north
+    moved = await first(transport, GlobalOrigin)
+    assert moved.lat_deg == pytest.approx(-35.363216)
+    assert transport.counters.extra["autopilot_reboots"] == 1
+
+
 @pytest.mark.parametrize(("servo1", "servo3", "kind"), [
     (26.0, 70.0, "car"),  # ardurover --model rover: GroundSteering, Throttle
     (73.0, 74.0, "skid"),  # --model rover-skid: ThrottleLeft, ThrottleRight

@@ -286,6 +286,7 @@ class FakeAutopilot(TransportPeer):
         self.signing_key = signing_key
         self.heartbeat_period_s = heartbeat_period_s
         self.stream = stream
+        self.origin_e7 = (-353632610, 1491652300)  # GPS_GLOBAL_ORIGIN, when asked
         self.honour_intervals = honour_intervals
         self.arm_refusals = arm_refusals
         self.silent_mode_ignores = silent_mode_ignores
@@ -344,10 +345,13 @@ class FakeAutopilot(TransportPeer):
     def boot_ms(self) -> int:
         return int((self._now() - self._boot_t0) * 1000)
 
-    def reboot(self) -> None:
-        """Forget requested intervals and restart the boot clock, as a reboot does."""
+    def reboot(self, origin_e7: tuple[int, int] | None = None) -> None:
+        """Forget requested intervals and restart the boot clock, as a reboot does;
+        ``origin_e7``: the new EKF origin (ArduPilot sets it where the rover stands)."""
         self._boot_t0 = self._now()
         self.intervals_s.clear()
+        if origin_e7 is not None:
+            self.origin_e7 = origin_e7
 
     def commands_long(self, command: int) -> list[Any]:
         return [m for m in self.received if m.get_type() == "COMMAND_LONG" and m.command == command]
@@ -435,7 +439,7 @@ class FakeAutopilot(TransportPeer):
         elif msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE:
             self._ack(msg, mavlink.MAV_RESULT_ACCEPTED)
             if int(msg.param1) == mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
-                self.conn.mav.gps_global_origin_send(-353632610, 1491652300, 584000)
+                self.conn.mav.gps_global_origin_send(*self.origin_e7, 584000)
 
 
 def mavlink_options(**overrides: Any) -> MavlinkTransportOptions:

@@ -488,12 +488,56 @@ def test_global_mission_follows_a_moved_origin_to_the_same_places_on_earth(
     assert len(rig.missions) == 2  # once
 
 
-def test_local_mission_ignores_origin_changes(tmp_path: Path) -> None:
+def test_local_mission_stays_at_the_same_places_on_earth_when_the_origin_moves(
+    tmp_path: Path,
+) -> None:
+    """An autopilot that reboots mid-mission sets its new origin where the rover
+    stands: local metres from the old origin would all move by the distance driven."""
+    rig = Rig(tmp_path, origin=ORIGIN)
+    rig.upload_local([(1.0, 2.0)])  # NED: 1 m north, 2 m east
+    assert rig.missions[-1].waypoints_enu == ((2.0, 1.0),)
+    assert rig.missions[-1].origin_lat_deg == ORIGIN.lat_deg
+    rig.origin = GlobalOrigin(ORIGIN.lat_deg + 4.5e-5, ORIGIN.lon_deg, 488.0, 5.0)  # ~5 m north
+    rig.tick(0.1)
+    assert len(rig.missions) == 2
+    (x_after, y_after), = rig.missions[-1].waypoints_enu
+    assert x_after == pytest.approx(2.0, abs=1e-6)
+    assert y_after == pytest.approx(1.0 - 5.0035, abs=0.01)
+    assert rig.store.load() == rig.server.current == rig.missions[-1]
+    assert rig.missions[-1].items == rig.missions[0].items  # downloads still say 1 m / 2 m
+    rig.origin = ORIGIN  # and back: where it started
+    rig.tick(0.1)
+    assert rig.missions[-1].waypoints_enu[0] == pytest.approx((2.0, 1.0), abs=1e-6)
+
+
+def test_local_mission_accepted_before_the_origin_records_the_first_origin_heard(
+    tmp_path: Path,
+) -> None:
+    rig = Rig(tmp_path, origin=None)
+    rig.upload_local([(1.0, 2.0)])
+    assert rig.missions[-1].origin_lat_deg is None
+    rig.origin = ORIGIN
+    rig.tick(0.1)
+    assert len(rig.missions) == 1  # nothing the rover drives changed: nothing handed on
+    stored = rig.store.load()
+    assert stored is not None
+    assert (stored.origin_lat_deg, stored.origin_lon_deg) == (ORIGIN.lat_deg, ORIGIN.lon_deg)
+    assert stored.waypoints_enu == ((2.0, 1.0),)
+    rig.origin = GlobalOrigin(ORIGIN.lat_deg + 4.5e-5, ORIGIN.lon_deg, 488.0, 5.0)
+    rig.tick(0.1)
+    assert len(rig.missions) == 2
+    assert rig.missions[-1].waypoints_enu[0][1] == pytest.approx(1.0 - 5.0035, abs=0.01)
+
+
+def test_local_mission_out_of_range_of_a_new_origin_keeps_items_but_drives_nothing(
+    tmp_path: Path,
+) -> None:
     rig = Rig(tmp_path, origin=ORIGIN)
     rig.upload_local([(1.0, 2.0)])
-    rig.origin = GlobalOrigin(ORIGIN.lat_deg + 1e-3, ORIGIN.lon_deg, 488.0, 5.0)
+    rig.origin = GlobalOrigin(ORIGIN.lat_deg + 0.1, ORIGIN.lon_deg, 488.0, 5.0)  # ~11 km
     rig.tick(0.1)
-    assert len(rig.missions) == 1
+    assert rig.missions[-1].items == rig.missions[0].items
+    assert rig.missions[-1].waypoints_enu == ()
 
 
 def test_global_mission_out_of_range_of_a_new_origin_keeps_items_but_drives_nothing(
