@@ -66,7 +66,7 @@ from neurotrack.link.ardupilot import (
     min_message_interval_ms,
 )
 from neurotrack.link.clock import Clock
-from neurotrack.link.geodesy import check_latlon, enu_to_latlon_e7, to_e7
+from neurotrack.link.geodesy import check_latlon, enu_to_latlon_e7
 from neurotrack.link.urls import parse_link_url
 
 from .ardupilot_rules import (
@@ -110,7 +110,10 @@ class VehicleConfig:
         url: the MAVLink link URL (:mod:`neurotrack.link.urls`: ``udpout:``, ``udpin:``,
             ``tcp:``, ``tcpin:`` or a serial device, e.g. a pseudo-terminal).
         sysid, compid: our MAVLink identity.
-        home_lat_deg, home_lon_deg, home_alt_m: home = EKF origin of the local frame.
+        home_lat_deg, home_lon_deg, home_alt_m: home: the EKF origin of the local frame
+            at the first boot. A reboot sets the origin where the rover stands, as a
+            real ArduPilot does (its origin is its first GPS fix; ArduPilot's SITL
+            instead restarts its physics at ``--home``, docs/ARDUPILOT.md).
         wp_speed_mps: WP_SPEED, the clamp on setpoint speed [m/s].
         arm_delay_s: arming refused this long after (re)boot [s] (EKF start-up).
         origin_delay_s: no EKF origin (no GPS_GLOBAL_ORIGIN, setpoints ignored)
@@ -206,6 +209,7 @@ class MavlinkVehicle:
         self._echo = TextEcho(log)
         self._frozen: dict[int, Any] = {}  # pose messages held during a pose_freeze
         self._boot_seen = -1
+        self._origin_enu = (0.0, 0.0)  # the EKF origin, ENU metres from home
         self._reset_link_state(clock.now())
 
     # -- lifecycle ----------------------------------------------------------------
@@ -287,8 +291,11 @@ class MavlinkVehicle:
         if self.plant.is_down(now):
             return
         if self.plant.boot_count != self._boot_seen:
-            log.info("t=%.3f rebooted (booted at t=%.3f): %s, disarmed, stream rates reset",
-                     now, self.plant.boot_t_s, self.plant.mode)
+            here = self.plant.state
+            self._origin_enu = (here.x, here.y)  # ArduPilot: the origin is its first GPS fix
+            log.info("t=%.3f rebooted (booted at t=%.3f): %s, disarmed, stream rates reset,"
+                     " EKF origin where it stands (%.2f, %.2f m from home)",
+                     now, self.plant.boot_t_s, self.plant.mode, here.x, here.y)
             self._reset_link_state(now)
         self._finish_startup(now)
         self._log_state(now)
@@ -399,9 +406,10 @@ class MavlinkVehicle:
             if not self._origin_known(now):
                 return None
             cfg = self.config
+            origin_lat_e7, origin_lon_e7 = enu_to_latlon_e7(*self._origin_enu, cfg.home_lat_deg,
+                                                            cfg.home_lon_deg)
             return mav.gps_global_origin_encode(
-                to_e7(cfg.home_lat_deg), to_e7(cfg.home_lon_deg),
-                round(cfg.home_alt_m * 1000.0), int(now * 1e6),
+                origin_lat_e7, origin_lon_e7, round(cfg.home_alt_m * 1000.0), int(now * 1e6),
             )
         m = self.plant.measure(now)
         if m is None:
@@ -411,7 +419,8 @@ class MavlinkVehicle:
         v_north, v_east = xy_enu_to_ned(m.v * math.cos(m.pose.theta), m.v * math.sin(m.pose.theta))
         if msg_id == 30:
             return mav.attitude_encode(boot_ms, 0.0, 0.0, yaw, 0.0, 0.0, yaw_rate_enu_to_ned(m.w))
-        x_north, y_east = xy_enu_to_ned(m.pose.x, m.pose.y)
+        x_north, y_east = xy_enu_to_ned(m.pose.x - self._origin_enu[0],
+                                        m.pose.y - self._origin_enu[1])
         if msg_id == 32:
             return mav.local_position_ned_encode(
                 boot_ms, x_north, y_east, 0.0, v_north, v_east, 0.0

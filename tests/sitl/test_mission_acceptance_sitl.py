@@ -34,6 +34,10 @@ def wide_turns(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DaemonRig]:
                        config="path:\n  turn_radius_m: 100.0\n")
     try:
         daemon.start()
+        # Once the origin is known a local mission records it when accepted; before
+        # that, the daemon writes it again when the origin comes, which would change
+        # the bytes on disk that the tests below hold still.
+        daemon.wait_for_origin()
         yield daemon
     finally:
         daemon.stop()

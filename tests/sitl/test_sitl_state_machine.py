@@ -207,6 +207,11 @@ def test_autopilot_reboot_stops_then_auto_engage_resumes_and_finishes(sitl: Sitl
     assert any(r.armed and r.mode == "GUIDED" for r in truth if r.t > FAULT_AT_S + 2.0)
     assert closest_approach_m(truth, *end) < 0.3
     assert abs(truth[-1].v) < 0.01
+    # At rest on the end, not past it: the rebooted autopilot's EKF origin is where
+    # the rover stood (the simulator's rule, a real ArduPilot's), so the mission's
+    # local metres had to move with it (docs/MISSIONS.md, "Conversion").
+    assert math.hypot(truth[-1].x - end[0], truth[-1].y - end[1]) < 0.3, truth[-1]
+    assert "event=mission_reconverted" in sitl.daemon_text()
     assert sitl.stop_daemon()[0] == 0
     row = faultmatrix.measure("autopilot reboot mid-mission (2 s down)", "udp", truth,
                               read_runlogs(sitl.state_dir), FAULT_AT_S, FAULT_AT_S + 2.0,
