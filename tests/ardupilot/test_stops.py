@@ -121,7 +121,7 @@ def test_a_daemon_frozen_for_5_s_is_stopped_by_ardupilot_and_resumes_within_its_
         moving = [sp for sp in after if sp.vx != 0.0]
         assert moving, f"the daemon never moved the rover again\n{_journal(rig)}"
         assert abs(moving[0].vx) <= 0.1, f"first setpoint after the freeze: {moving[0]}"
-        commanded = [RateSample(sp.t_s, sp.vx) for sp in after]
+        commanded = [RateSample(sp.sent_s, sp.vx) for sp in after]  # on the daemon's clock
         assert max_abs_rate_of_change(commanded, 0.25) <= 1.1 * max_accel, _journal(rig)
         speeds = [v for v in obs.speeds(obs.boot) if resumed <= v.t_s <= resumed + 10.0]
         assert max_abs_rate_of_change(speeds, 0.25) <= 1.25 * max_accel

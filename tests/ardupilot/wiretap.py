@@ -30,13 +30,17 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 @dataclass(frozen=True, slots=True)
 class Setpoint:
     """A SET_POSITION_TARGET_LOCAL_NED from the daemon: vx [m/s], yaw_rate [rad/s]
-    (NED, positive clockwise), as sent, at ArduPilot's time ``t_s``."""
+    (NED, positive clockwise), as sent, at ArduPilot's time ``t_s``; ``sent_s`` is
+    its own time_boot_ms, the daemon's clock when it was made [s]. ``t_s`` moves in
+    steps of the observer's messages (tens of ms); rates of change of what was
+    commanded are judged on ``sent_s``."""
 
     t_s: float
     vx: float
     yaw_rate: float
     type_mask: int
     frame: int
+    sent_s: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -195,7 +199,7 @@ class Wiretap:
             kind = msg.get_type()
             if kind == "SET_POSITION_TARGET_LOCAL_NED":
                 self.setpoints.append(Setpoint(now, msg.vx, msg.yaw_rate, msg.type_mask,
-                                               msg.coordinate_frame))
+                                               msg.coordinate_frame, msg.time_boot_ms / 1e3))
             elif kind in ("COMMAND_LONG", "COMMAND_INT"):
                 self.commands.append(Command(now, msg.command, msg.param1, msg.param2))
 
