@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import gc
 import logging
 import math
 import re
@@ -75,6 +76,15 @@ class Rig:
         return self.rover.alive()
 
 
+# _NO_GC_PAUSES: the wiretap and the observer are threads of the test process, so
+# its garbage collector's full passes stall the daemon's line. Late in a session
+# (the module fixtures keep their flights) they took up to 58 ms (gc.callbacks over
+# tests/ardupilot/test_missions.py, 2026-12-25 07:10 UTC): a 0.29 s gap at 5x,
+# against the daemon's 0.3 s pose timeout, and the stale-pose stops that made CI fly
+# three of its seven mission flights again. So a rig collects once before it starts
+# and not while it runs (reference counting still frees all but cycles).
+
+
 @contextlib.contextmanager
 def daemon_rig(dist: ArduPilotDist, workdir: Path, *, model: str, speedup: float,
                edits: Mapping[str, object] | None = None, auto_engage: bool = False,
@@ -92,6 +102,9 @@ def daemon_rig(dist: ArduPilotDist, workdir: Path, *, model: str, speedup: float
     observer = Observer(0, speedup=speedup, heartbeat_hz=JUDGE_HEARTBEAT_HZ)
     daemon: DaemonProcess | None = None
     tap: Wiretap | None = None
+    collecting = gc.isenabled()
+    gc.collect()
+    gc.disable()  # see _NO_GC_PAUSES
     try:
         rover.start()
         observer.port = rover.serial_port(0)
@@ -116,6 +129,8 @@ def daemon_rig(dist: ArduPilotDist, workdir: Path, *, model: str, speedup: float
                 daemon.wait_log(r"event=ready", "daemon linked to ArduPilot")
         yield Rig(rover, observer, daemon, workdir, tap)
     finally:
+        if collecting:
+            gc.enable()
         if daemon is not None:
             daemon.close()
         if tap is not None:
