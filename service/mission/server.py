@@ -384,9 +384,9 @@ class MissionServer:
         if needs_origin_recorded(mission):
             self._record_origin(with_origin(mission, origin))
             return
-        if origin_moved_m(mission, origin) <= ORIGIN_TOLERANCE_M:
-            return
         moved_m = origin_moved_m(mission, origin)
+        if moved_m <= ORIGIN_TOLERANCE_M:
+            return
         updated = reconvert(mission, origin)
         _log.warning("event=mission_reconverted origin_moved_m=%.2f waypoints=%d", moved_m,
                      len(updated.waypoints_enu))

@@ -302,7 +302,8 @@ def daemon_timing(state_dir: Path, journal: str) -> DaemonTiming | None:
         rows = [r for r in csv.DictReader(f) if r["state"] == "tracking" and r["pose_age_s"]]
     ages = [float(r["pose_age_s"]) for r in rows]
     missed = [int(m) for m in re.findall(r"event=overrun missed=\d+ total=(\d+)", journal)]
-    stale = len(re.findall(r"new=stopping reason='pose stale", journal))
+    stale = len(re.findall("new=stopping reason='" + re.escape(StopReason.STALE_POSE.value),
+                           journal))
     return DaemonTiming(_percentile(ages, 0.5), _percentile(ages, 0.99),
                         max(ages, default=math.nan), len(rows), max(missed, default=0), stale)
 

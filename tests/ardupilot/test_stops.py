@@ -190,8 +190,9 @@ def test_after_an_autopilot_reboot_mid_mission_auto_engage_re_engages_and_finish
     The mission is the lat/lon one. (ArduPilot's SITL restarts its physics at
     ``--home`` when it reboots: the rover jumps back home and the EKF origin comes
     back unchanged, so this cannot show an origin moving. A real rover's origin is
-    set where it stands; tests/unit/test_mission_server.py and the transport's
-    contract tests hold the daemon to that case.)"""
+    set where it stands, and our simulator's reboot does that: the SITL tier's
+    test_autopilot_reboot_stops_then_auto_engage_resumes_and_finishes, the transport's
+    contract tests and tests/unit/test_mission_server.py hold the daemon to it.)"""
     with daemon_rig(ardupilot, tmp_path, model=MODEL, speedup=SPEEDUP, auto_engage=True) as rig:
         obs = rig.observer
         boot = _reboot_mid_mission(rig, auto_engage=True, mission=OCTAGON)
