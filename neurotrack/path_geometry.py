@@ -2,9 +2,13 @@
 
 A piece is a stretch of path with curvature kappa(u) = k0 + c u for local arc
 length u in [0, length] [m]: a line (k0 = c = 0), an arc (c = 0) or a clothoid.
-Every corner is rounded by a symmetric fillet (half of the heading change in the
-two clothoids, half in the arc), so heading and curvature are continuous; where
-two corners compete for a short leg both fillets shrink in proportion. Pieces
+Every corner is rounded by a fillet (half of the heading change in the two
+clothoids, half in the arc), so heading and curvature are continuous; where two
+corners compete for a short leg both fillets shrink in proportion. A turn that
+leaves a point of rest (the start-up turn's first corner, the turn after a stop)
+enters its arc along a short clothoid (``REST_ENTRY_SHARE``): yaw rate is speed
+times curvature, so at the low speed there a quick rise of curvature is a gentle
+rise of yaw rate, and the turn stays much nearer its point of rest. Pieces
 are rows (s0, L, x0, y0, th0, k0, c). Positions on clothoids come from 10-point
 Gauss-Legendre quadrature of (cos, sin) of the heading.
 
@@ -27,7 +31,12 @@ from neurotrack.geometry import wrap_angle
 MERGE_DISTANCE_M = 1e-3
 MAX_DEFLECTION_RAD = math.radians(170.0)
 _COLLINEAR_RAD = 1e-9
-_CLOTHOID_SHARE = 0.5  # fraction of each corner's heading change taken by its clothoids
+CLOTHOID_SHARE = 0.5  # fraction of each corner's heading change taken by its clothoids
+#: The entry clothoid's share for a turn from rest (see the module docstring). On the
+#: car's 90-degree start at 1 m it cuts the start's squared distance from the first leg
+#: (integrated over time) from 9.3 to 3.0 m^2 s, its largest yaw acceleration
+#: unchanged at 1.6 rad/s^2 (docs/ARDUPILOT.md, "The start").
+REST_ENTRY_SHARE = 0.1
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(10)
 _GL_XL: list[float] = _GL_X.tolist()
 _GL_WL: list[float] = _GL_W.tolist()
@@ -59,28 +68,39 @@ def piece_point(
     return x0 + half_u * sx, y0 + half_u * sy
 
 
-def corner_pieces(deflection_rad: float) -> list[tuple[float, float, float]]:
+def corner_pieces(deflection_rad: float, entry_share: float = CLOTHOID_SHARE
+                  ) -> list[tuple[float, float, float]]:
     """Pieces (k0, c, length) of a unit-radius fillet turning by ``deflection_rad``
-    (left if positive): clothoid in, arc, clothoid out."""
+    (left if positive): clothoid in, arc, clothoid out. ``entry_share``: the entry
+    clothoid's length over the deflection (the exit's is ``CLOTHOID_SHARE``; each
+    clothoid turns by half its length, the arc by the rest)."""
     mag = abs(deflection_rad)
     sign = 1.0 if deflection_rad > 0 else -1.0
-    clothoid = _CLOTHOID_SHARE * mag  # length; heading change length / 2 on each
-    arc = (1.0 - _CLOTHOID_SHARE) * mag
+    entry, exit_ = entry_share * mag, CLOTHOID_SHARE * mag
+    arc = mag - 0.5 * (entry + exit_)
     return [
-        (0.0, sign / clothoid, clothoid),
+        (0.0, sign / entry, entry),
         (sign, 0.0, arc),
-        (sign, -sign / clothoid, clothoid),
+        (sign, -sign / exit_, exit_),
     ]
 
 
-def corner_tangent(deflection_rad: float) -> float:
-    """Distance [m] from the corner vertex to where a unit-radius fillet starts."""
+def corner_tangents(deflection_rad: float, entry_share: float = CLOTHOID_SHARE
+                    ) -> tuple[float, float]:
+    """Distances [m] from the corner vertex to where a unit-radius fillet starts (on
+    the incoming leg) and ends (on the outgoing one); equal for a symmetric fillet."""
     x, y, th = 0.0, 0.0, 0.0
-    for k0, c, length in corner_pieces(abs(deflection_rad)):
+    for k0, c, length in corner_pieces(abs(deflection_rad), entry_share):
         x, y = piece_point(x, y, th, k0, c, length)
         th += k0 * length + 0.5 * c * length * length
     mag = abs(deflection_rad)
-    return x - y * math.cos(mag) / math.sin(mag)
+    return x - y * math.cos(mag) / math.sin(mag), y / math.sin(mag)
+
+
+def corner_tangent(deflection_rad: float) -> float:
+    """Distance [m] from the corner vertex to where a symmetric unit-radius fillet
+    starts (and ends)."""
+    return corner_tangents(deflection_rad)[0]
 
 
 # ---------------------------------------------------------------- input ----
@@ -115,70 +135,101 @@ def clean_points(points_xy: Points) -> tuple[FloatArray, list[int]]:
     return np.array(kept), index_map
 
 
-_REJOIN_BACK_RAD = math.radians(60.0)  # a rejoining start's turn back onto the leg, at most
+#: A rejoining start's turn back onto the leg, at most. 45 deg keeps the S nearest the
+#: leg with the short entry of a turn from rest (60 deg: 2.8 times the squared distance
+#: over time on a 90-degree start; 30 deg: 1.5x the yaw acceleration).
+_REJOIN_BACK_RAD = math.radians(45.0)
+#: A plain start whose corner ends this near the first leg's line needs no S: on
+#: ArduPilot's skid (0.1 m start turn) the S's turn back was a yaw-rate reversal for
+#: 0.01 m less cross-track RMS on the square started 90 deg off.
+PLAIN_START_OFFSET_M = 0.2
+#: A first fillet that begins at most this many radii from the start (after a short
+#: straight) is still a turn from rest: at 0.5 m/s^2 from rest the path is at ~0.5 m/s
+#: there, and the short entry asks at most ~1.5 rad/s^2 of yaw acceleration at 0.7 m.
+REST_STRAIGHT_RADII = 0.25
 
 
 def start_vertices(
     vertices: FloatArray, heading_rad: float, radius_m: float, rejoin: bool = False
-) -> tuple[FloatArray, int]:
+) -> tuple[FloatArray, int, bool]:
     """Prepend virtual vertices so the path leaves the first point at ``heading_rad``.
 
-    Returns the vertices and how many virtual ones were inserted after the first.
+    Returns the vertices, how many virtual ones were inserted after the first, and
+    whether the first of them is a turn from rest (below).
     A start heading within 100 deg of the first leg gets one virtual corner
-    ahead of the start; a larger one gets two (a 90 deg turn, then the rest).
+    ahead of the start; a larger one gets two (a 90 deg turn, then the rest). Where
+    the first virtual corner's fillet begins at the start point itself, or within
+    ``REST_STRAIGHT_RADII`` of it, it is a turn from rest: it enters along the short
+    clothoid of ``REST_ENTRY_SHARE`` (``fit_corners``' ``entry_share``). A shallower
+    rejoining start runs straight further first, and its corner is an ordinary one.
 
     ``rejoin``: a start within 100 deg of the first leg turns past it and back, so
     the path is *on* the leg (the line from the first point to the second) from a
     second virtual corner on it onwards, instead of cutting diagonally to the second
-    point: an S of two fillets of ``radius_m`` (for a 90 deg start, 150 deg one way
-    and 60 deg back, the excursion from the leg about ``radius_m``). The triangle
+    point: an S of two fillets of ``radius_m`` (for a 90 deg start, 135 deg one way
+    and 45 deg back, the excursion from the leg about 1.1 ``radius_m``). The triangle
     start - corner 1 - corner 2 is the smallest whose sides hold both fillets. If the
-    leg is too short for it, the start is the plain one.
+    leg is too short for it, or the plain start's corner ends within
+    ``PLAIN_START_OFFSET_M`` of the leg's line (a turn nearly in place: a skid's), the
+    start is the plain one: its diagonal to the first waypoint is as near the leg, and
+    it turns one way only.
     """
     p0, p1 = vertices[0], vertices[1]
     leg = p1 - p0
     deflection = wrap_angle(math.atan2(leg[1], leg[0]) - heading_rad)
     if abs(deflection) < _COLLINEAR_RAD:
-        return vertices, 0
+        return vertices, 0, False
     ahead = np.array([math.cos(heading_rad), math.sin(heading_rad)])
-    if rejoin and abs(deflection) <= math.radians(100.0):
+    entry = radius_m * corner_tangents(deflection, REST_ENTRY_SHARE)[0]
+    if (rejoin and abs(deflection) <= math.radians(100.0)
+            and entry * math.sin(abs(deflection)) > PLAIN_START_OFFSET_M):
         off = abs(deflection)
         back = min(off, _REJOIN_BACK_RAD)
         out = off + back  # the first corner turns past the leg's direction by ``back``
-        t1, t2 = radius_m * corner_tangent(out), radius_m * corner_tangent(back)
-        # Sides by the law of sines: |p0 V1| = k sin(back), |V1 V2| = k sin(off),
-        # |p0 V2| = k sin(out); each must hold its fillets' tangents.
-        k = max(t1 / math.sin(back), (t1 + t2) / math.sin(off))
+        t2 = radius_m * corner_tangent(back)
+        for share in (REST_ENTRY_SHARE, CLOTHOID_SHARE):
+            t1_in, t1_out = (radius_m * t for t in corner_tangents(out, share))
+            # Sides by the law of sines: |p0 V1| = k sin(back), |V1 V2| = k sin(off),
+            # |p0 V2| = k sin(out); each must hold its fillets' tangents.
+            k = max(t1_in / math.sin(back), (t1_out + t2) / math.sin(off))
+            if k * math.sin(back) - t1_in <= REST_STRAIGHT_RADII * radius_m:
+                break  # the first fillet begins at rest, or nearly: a turn from rest
+        # else: a long straight first (a shallow start): the turn is not from rest
         length = float(np.hypot(*leg))
         along = k * math.sin(out)
         if along + t2 <= 0.5 * length:
             v1 = p0 + k * math.sin(back) * ahead
             v2 = p0 + (along / length) * leg
-            return np.vstack([p0, v1, v2, vertices[1:]]), 2
+            return np.vstack([p0, v1, v2, vertices[1:]]), 2, share == REST_ENTRY_SHARE
     if abs(deflection) <= math.radians(100.0):
-        reach = min(radius_m * corner_tangent(deflection), 0.5 * float(np.hypot(*leg)))
-        return np.vstack([p0, p0 + reach * ahead, vertices[1:]]), 1
-    reach = 2.0 * radius_m * corner_tangent(0.5 * math.pi)
+        reach = min(entry, 0.5 * float(np.hypot(*leg)))
+        return np.vstack([p0, p0 + reach * ahead, vertices[1:]]), 1, True
+    t1_in, t1_out = (radius_m * t for t in corner_tangents(0.5 * math.pi, REST_ENTRY_SHARE))
     side_heading = heading_rad + math.copysign(0.5 * math.pi, deflection)
     side = np.array([math.cos(side_heading), math.sin(side_heading)])
-    v1 = p0 + reach * ahead
-    return np.vstack([p0, v1, v1 + reach * side, vertices[1:]]), 2
+    v1 = p0 + t1_in * ahead
+    return np.vstack([p0, v1, v1 + (t1_out + radius_m * corner_tangent(0.5 * math.pi)) * side,
+                      vertices[1:]]), 2, True
 
 
 def fit_corners(
-    vertices: FloatArray, radius_m: float | FloatArray, name_of: list[str]
+    vertices: FloatArray, radius_m: float | FloatArray, name_of: list[str],
+    entry_share: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Deflection [rad], fillet radius [m] and tangent length [m] at every vertex.
+    """Deflection [rad], fillet radius [m] and entry tangent length [m] at every vertex.
 
     ``radius_m``: one radius for every corner, or one per vertex (a start-up turn's
-    own). The first and last vertex get zeros. ``name_of[i]`` names vertex i in errors.
+    own). ``entry_share``: one per vertex (``corner_pieces``); None = symmetric
+    fillets. The first and last vertex get zeros. ``name_of[i]`` names vertex i in
+    errors.
     """
     legs = np.diff(vertices, axis=0)
     lengths = np.hypot(legs[:, 0], legs[:, 1])
     headings = np.arctan2(legs[:, 1], legs[:, 0])
     n = len(vertices)
+    share = np.full(n, CLOTHOID_SHARE) if entry_share is None else entry_share
     deflection = np.zeros(n)
-    unit_tangent = np.zeros(n)
+    unit_in, unit_out = np.zeros(n), np.zeros(n)
     for i in range(1, n - 1):
         d = wrap_angle(float(headings[i] - headings[i - 1]))
         if abs(d) > MAX_DEFLECTION_RAD:
@@ -189,24 +240,25 @@ def fit_corners(
             )
         if abs(d) >= _COLLINEAR_RAD:
             deflection[i] = d
-            unit_tangent[i] = corner_tangent(d)
-    want = radius_m * unit_tangent
-    allowed = want.copy()
+            unit_in[i], unit_out[i] = corner_tangents(d, float(share[i]))
+    want = np.where(unit_in > 0.0, np.broadcast_to(radius_m, (n,)), 0.0)
+    radius = want.copy()
     for j in range(n - 1):  # leg j is shared by the corners at vertices j and j + 1
-        total = want[j] + want[j + 1]
+        total = want[j] * unit_out[j] + want[j + 1] * unit_in[j + 1]
         if total > lengths[j]:
             scale = lengths[j] / total
-            allowed[j] = min(allowed[j], want[j] * scale)
-            allowed[j + 1] = min(allowed[j + 1], want[j + 1] * scale)
-    radius = np.divide(allowed, unit_tangent, out=np.zeros(n), where=unit_tangent > 0)
-    return deflection, radius, allowed
+            radius[j] = min(radius[j], want[j] * scale)
+            radius[j + 1] = min(radius[j + 1], want[j + 1] * scale)
+    return deflection, radius, radius * unit_in
 
 
 def lay_pieces(
-    vertices: FloatArray, deflection: FloatArray, radius: FloatArray, tangent: FloatArray
+    vertices: FloatArray, deflection: FloatArray, radius: FloatArray, tangent: FloatArray,
+    entry_share: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Walk the legs and fillets; returns pieces (rows s0, L, x0, y0, th0, k0, c) and
-    the arc length of each vertex's closest point (fillet midpoint) [m]."""
+    the arc length of each vertex's closest point (fillet midpoint) [m]. ``tangent``
+    and ``entry_share`` as from and to :func:`fit_corners`."""
     legs = np.diff(vertices, axis=0)
     headings = np.arctan2(legs[:, 1], legs[:, 0])
     rows: list[tuple[float, ...]] = []
@@ -231,7 +283,8 @@ def lay_pieces(
         if deflection[i] == 0.0 or radius[i] <= 0.0:
             continue
         r = float(radius[i])
-        shape = corner_pieces(float(deflection[i]))
+        shape = (corner_pieces(float(deflection[i])) if entry_share is None
+                 else corner_pieces(float(deflection[i]), float(entry_share[i])))
         start = s
         for k0, c, length in shape:
             add(length * r, th, k0 / r, c / (r * r))

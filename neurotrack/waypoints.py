@@ -70,8 +70,10 @@ import numpy as np
 from neurotrack.geometry import DesiredState, Pose, wrap_angle
 from neurotrack.path_corners import pass_through_corners
 from neurotrack.path_geometry import (
+    CLOTHOID_SHARE,
     MAX_DEFLECTION_RAD,
     MERGE_DISTANCE_M,
+    REST_ENTRY_SHARE,
     FloatArray,
     Points,
     clean_points,
@@ -154,6 +156,14 @@ class _Shape:
     names: list[str]
     stops: list[int]  # indices in ``vertices`` where the path comes to rest
     start_turn: int = 0  # virtual vertices of the start-up turn (after the first)
+    rest_turns: tuple[int, ...] = ()  # indices of the corners that leave a point of rest
+
+    def entry_share(self) -> FloatArray:
+        """Every vertex's entry clothoid share (``fit_corners``): short where a turn
+        leaves a point of rest."""
+        share = np.full(len(self.vertices), CLOTHOID_SHARE)
+        share[list(self.rest_turns)] = REST_ENTRY_SHARE
+        return share
 
 
 def _shape(vertices: FloatArray, index_map: list[int], options: tuple[WaypointOptions, ...],
@@ -172,11 +182,14 @@ def _shape(vertices: FloatArray, index_map: list[int], options: tuple[WaypointOp
     stop_vertices = {index_map[i] for i, o in enumerate(options) if i > 0 and o.hold_s > 0.0}
     rows: list[FloatArray] = [vertices[0]]
     position, names, stops = [0], ["the start"], []
+    rest_turns: list[int] = []
 
     def turn(v: int, heading_rad: float, turn_radius_m: float, label: str,
              rejoin: bool = False) -> None:
         pair = np.vstack([rows[-1], vertices[v + 1]])
-        extra, count = start_vertices(pair, heading_rad, turn_radius_m, rejoin)
+        extra, count, from_rest = start_vertices(pair, heading_rad, turn_radius_m, rejoin)
+        if from_rest:
+            rest_turns.append(len(rows))
         rows.extend(extra[1 : 1 + count])
         names.extend(f"{label} {k}" for k in range(count))
 
@@ -193,7 +206,7 @@ def _shape(vertices: FloatArray, index_map: list[int], options: tuple[WaypointOp
             arrival = math.atan2(vertices[v][1] - before[1], vertices[v][0] - before[0])
             turn(v, arrival, radius_m, f"the turn after {name[v]},")
     stops.append(len(rows) - 1)
-    return _Shape(np.array(rows), position, names, stops, start_turn)
+    return _Shape(np.array(rows), position, names, stops, start_turn, tuple(rest_turns))
 
 
 def _pass_through(shape: _Shape, limits: PathLimits, top_speed_mps: float
@@ -209,7 +222,8 @@ def _pass_through(shape: _Shape, limits: PathLimits, top_speed_mps: float
     vertices, names, index, radii = pass_through_corners(
         shape.vertices, shape.names, candidates, radius, top_speed_mps / rate)
     return _Shape(vertices, [index[p] for p in shape.position], names,
-                  [index[p] for p in shape.stops], index[shape.start_turn]), radii
+                  [index[p] for p in shape.stops], index[shape.start_turn],
+                  tuple(index[p] for p in shape.rest_turns)), radii
 
 
 def _leg_speeds(options: tuple[WaypointOptions, ...], limits: PathLimits) -> tuple[float, ...]:
@@ -234,8 +248,9 @@ def path_nodes(points_xy: Points, limits: PathLimits,
     shape = _shape(vertices, index_map, opts, limits.corner_radius_m, None, labels)
     speeds = _leg_speeds(opts, limits)
     shape, radii = _pass_through(shape, limits, max(speeds[1:]))
-    deflection, fillet, tangent = fit_corners(shape.vertices, radii, shape.names)
-    pieces, _ = lay_pieces(shape.vertices, deflection, fillet, tangent)
+    share = shape.entry_share()
+    deflection, fillet, tangent = fit_corners(shape.vertices, radii, shape.names, share)
+    pieces, _ = lay_pieces(shape.vertices, deflection, fillet, tangent, share)
     ramp = limits if speeds[1] == limits.cruise_speed_mps else dataclasses.replace(
         limits, cruise_speed_mps=speeds[1])
     return count_nodes(pieces, ramp, 0.0, max(speeds[1:]))
@@ -377,8 +392,9 @@ class WaypointPath:
         if start is not None and shape.start_turn:  # the start-up turn has its own radius
             radii = np.broadcast_to(radii, (len(shape.vertices),)).copy()
             radii[1 : 1 + shape.start_turn] = start[1]
-        deflection, fillet, tangent = fit_corners(shape.vertices, radii, shape.names)
-        pieces, vertex_s = lay_pieces(shape.vertices, deflection, fillet, tangent)
+        share = shape.entry_share()
+        deflection, fillet, tangent = fit_corners(shape.vertices, radii, shape.names, share)
+        pieces, vertex_s = lay_pieces(shape.vertices, deflection, fillet, tangent, share)
         # The start-up ramp rises to the first leg's speed.
         ramp = limits if speeds[1] == limits.cruise_speed_mps else dataclasses.replace(
             limits, cruise_speed_mps=speeds[1])

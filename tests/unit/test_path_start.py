@@ -17,6 +17,7 @@ import pytest
 
 from neurotrack.geometry import wrap_angle
 from neurotrack.link.ardupilot import steering_from_servo_functions
+from neurotrack.path_geometry import PLAIN_START_OFFSET_M
 from neurotrack.waypoints import PathLimits, WaypointPath
 
 LIMITS = PathLimits(cruise_speed_mps=0.8, max_accel_mps2=0.5, max_lateral_accel_mps2=0.5,
@@ -28,41 +29,91 @@ def _track(path: WaypointPath, until_s: float, step_m: float = 0.01) -> np.ndarr
     return np.array([path.geometry_at_s(s)[:3] for s in np.arange(0.0, until_s, step_m)])
 
 
-@pytest.mark.parametrize("heading_deg", [90.0, 60.0, 30.0, 10.0, -45.0, -90.0])
-@pytest.mark.parametrize("radius_m", [None, 0.1])
+@pytest.mark.parametrize("heading_deg", [90.0, 60.0, -45.0, -90.0])
 def test_a_start_off_the_first_leg_rejoins_the_leg_within_a_few_turn_radii(
-        heading_deg: float, radius_m: float | None) -> None:
-    limits = PathLimits(**{**{f: getattr(LIMITS, f) for f in LIMITS.__slots__},
-                           "start_turn_radius_m": radius_m})
-    path = WaypointPath.build(SQUARE_EAST, limits, 0.0, math.radians(heading_deg))
-    r = 0.7 if radius_m is None else radius_m
+        heading_deg: float) -> None:
+    path = WaypointPath.build(SQUARE_EAST, LIMITS, 0.0, math.radians(heading_deg))
+    r = LIMITS.turn_radius_m
     xs, ys, th = _track(path, path.waypoint_s[1] - 1.0).T
     assert th[0] == pytest.approx(math.radians(heading_deg))  # leaves along the rover
     off = np.abs(ys) > 1e-6
-    rejoined_x = float(xs[off].max()) if off.any() else 0.0
+    rejoined_x = float(xs[off].max())
     assert rejoined_x <= 4.0 * r  # on the leg from here on, to the first waypoint
     assert float(np.abs(ys).max()) <= 1.8 * r
     assert np.all(np.abs(ys[xs > rejoined_x]) <= 1e-6)
     assert np.all(np.abs([wrap_angle(t) for t in th[xs > rejoined_x + 0.01]]) < 1e-6)
 
 
+@pytest.mark.parametrize(("heading_deg", "radius_m"), [
+    (30.0, None), (10.0, None), (-10.0, None),
+    (90.0, 0.1), (60.0, 0.1), (10.0, 0.1), (-45.0, 0.1), (-90.0, 0.1)])
+def test_a_start_whose_plain_turn_ends_near_the_leg_turns_one_way_without_an_s(
+        heading_deg: float, radius_m: float | None) -> None:
+    """A shallow start, or one nearly in place (a skid's 0.1 m): its one corner ends
+    within PLAIN_START_OFFSET_M of the leg's line, and the diagonal from there to the
+    first waypoint is nearer; an S back onto the leg would reverse the yaw rate."""
+    limits = dataclasses.replace(LIMITS, start_turn_radius_m=radius_m)
+    path = WaypointPath.build(SQUARE_EAST, limits, 0.0, math.radians(heading_deg))
+    _, ys, th = _track(path, path.waypoint_s[1] - 1.0).T
+    assert th[0] == pytest.approx(math.radians(heading_deg))
+    assert float(np.abs(ys).max()) <= PLAIN_START_OFFSET_M
+    curvature = np.array([path.geometry_at_s(s)[3] for s in np.arange(0.0, 5.0, 0.005)])
+    assert np.all(curvature * math.copysign(1.0, -heading_deg) >= -1e-9)  # one way only
+
+
 def test_the_rejoining_start_stays_nearer_the_first_leg_than_the_diagonal_one_did() -> None:
     """Time-weighted squared distance from the first leg (what cross-track RMS adds up)
-    over the first leg, at the default corner radius: 8.4 m^2 s before, 3.8 now."""
+    over the first leg, at the default corner radius: 8.4 m^2 s diagonally, 3.8 with
+    the symmetric S (150 deg out, 60 back), 1.2 with the turn from rest's short entry
+    and 45 deg back."""
     path = WaypointPath.build(SQUARE_EAST, LIMITS, 0.0, math.radians(90.0))
     end_t = path.time_at_s(path.waypoint_s[1])
     ts = np.arange(0.0, end_t, 0.01)
     sq = [path.geometry_at_s(path.timing(t)[0])[1] ** 2 for t in ts
           if path.geometry_at_s(path.timing(t)[0])[0] < 19.0]
-    assert sum(sq) * 0.01 < 4.5
+    assert sum(sq) * 0.01 < 1.5
 
 
-def test_a_skid_start_radius_keeps_the_start_close_to_a_turn_in_place() -> None:
-    limits = PathLimits(**{**{f: getattr(LIMITS, f) for f in LIMITS.__slots__},
-                           "start_turn_radius_m": 0.1})
-    path = WaypointPath.build(SQUARE_EAST, limits, 0.0, math.radians(90.0))
-    xs, ys, _ = _track(path, 3.0).T
-    assert float(np.hypot(xs, ys)[np.abs(ys) > 1e-6].max()) < 0.5
+def _start_excursion_m2s(heading_deg: float, radius_m: float) -> float:
+    """Squared distance from the first leg over time, until 19 m along it."""
+    limits = dataclasses.replace(LIMITS, start_turn_radius_m=radius_m)
+    path = WaypointPath.build(SQUARE_EAST, limits, 0.0, math.radians(heading_deg))
+    states = [path.sample(float(t)) for t in np.arange(0.0, 25.0, 0.01)]
+    return sum(q.y * q.y for q in states if q.x < 19.0) * 0.01
+
+
+@pytest.mark.parametrize("heading_deg", [85.0, 87.7, 92.3, 95.0])
+def test_a_start_a_few_degrees_off_square_gets_the_same_compact_s(heading_deg: float) -> None:
+    """The EKF's heading at rest is never exactly 90 deg off the leg: ArduPilot's SITL car
+    stood at 87.7 deg, where the S once fell back to the symmetric fillet (1.53 m out
+    from the leg instead of 1.12 m, 0.30 m cross-track RMS on the square instead of 0.22)."""
+    square = _start_excursion_m2s(90.0, 1.0)
+    assert _start_excursion_m2s(heading_deg, 1.0) <= 1.25 * square
+
+
+@pytest.mark.parametrize("radius_m", [0.7, 1.0, 1.3])
+@pytest.mark.parametrize("heading_deg", [90.0, -90.0, 135.0])
+def test_a_turn_from_rest_reaches_its_full_curvature_within_a_third_of_its_radius(
+        radius_m: float, heading_deg: float) -> None:
+    """The start's first fillet enters along a short clothoid (REST_ENTRY_SHARE),
+    where the ramp from rest keeps the yaw rate low (a 90 deg start: 0.35 radius; the
+    symmetric fillet's entry was 0.79 radius long)."""
+    limits = dataclasses.replace(LIMITS, start_turn_radius_m=radius_m)
+    path = WaypointPath.build(SQUARE_EAST, limits, 0.0, math.radians(heading_deg))
+    curvature = [abs(path.geometry_at_s(s)[3]) for s in np.arange(0.0, 0.35 * radius_m, 0.001)]
+    assert max(curvature) == pytest.approx(1.0 / radius_m)
+
+
+@pytest.mark.parametrize("radius_m", [0.7, 1.0, 1.3])
+@pytest.mark.parametrize("heading_deg", [90.0, 45.0, -90.0, 135.0])
+def test_a_start_s_yaw_rate_changes_under_the_default_yaw_acceleration_limit(
+        radius_m: float, heading_deg: float) -> None:
+    """Not claimed for a shallow S (10 deg off: 4.2-8.6 rad/s^2 at these radii, with or
+    without the short entry, which it does not get: it runs straight first)."""
+    limits = dataclasses.replace(LIMITS, start_turn_radius_m=radius_m)
+    path = WaypointPath.build(SQUARE_EAST, limits, 0.0, math.radians(heading_deg))
+    w = np.array([path.sample(float(t)).w for t in np.arange(0.0, 20.0, 0.01)])
+    assert float(np.abs(np.diff(w)).max()) / 0.01 < 3.0  # limits.max_yaw_accel_rad_s2
 
 
 def test_start_turn_radius_must_be_positive() -> None:
