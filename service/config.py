@@ -137,7 +137,7 @@ class PathConfig:
     # > 0: corners pass through their waypoints by swerving out at this yaw rate; 0: round
     swerve_yaw_rate_rad_s: float = _opt(0.04, ge=0.0, le=1.0, unit="rad/s")
     # A skid vehicle's corner radius (limits.steering, or as detected); None: turn_radius_m
-    skid_turn_radius_m: float | None = _opt(1.0, gt=0.0, le=100.0, unit="m")
+    skid_turn_radius_m: float | None = _opt(0.5, gt=0.0, le=100.0, unit="m")
     start_tau_s: float = _opt(0.5, ge=0.0, le=10.0, unit="s")  # the paper's start-up ramp
     arrival_tolerance_m: float = _opt(0.3, gt=0.0, le=10.0, unit="m")
     max_lead_m: float = _opt(1.0, gt=0.0, le=100.0, unit="m")  # governor: reference waits

@@ -124,9 +124,11 @@ path:
   turn_radius_m: 1.3             # corner radius [m]; null: the tightest at cruise speed.
                                  # Wider than the vehicle's turning radius (ArduPilot's
                                  # SITL car: ~0.9 m; docs/ARDUPILOT.md, "Corners")
-  skid_turn_radius_m: 1.0        # the corner radius for a skid (limits.steering, or as
+  skid_turn_radius_m: 0.5        # the corner radius for a skid (limits.steering, or as
                                  # detected): it turns in place, so its corners can be
-                                 # tighter and stray less; null: turn_radius_m
+                                 # tighter and stray less (ArduPilot's SITL skid: 0.05 m
+                                 # cross-track RMS on a square at 0.5 m, 0.11 at 1.0;
+                                 # docs/ARDUPILOT.md, "Corners"); null: turn_radius_m
   swerve_yaw_rate_rad_s: 0.04    # > 0: a corner passes through its waypoint: the path
                                  # swerves out a little before and after the turn, at
                                  # this yaw rate at most. 0: the corner is rounded inside

@@ -161,17 +161,8 @@ def test_a_lat_lon_waypoint_300_m_away_is_reached_where_ardupilots_frame_puts_it
         _explain(flight))
 
 
-# The daemon's flight is the stock square the tests above judge (the same fixture
-# instance, per model: indirect parametrisation of a module fixture), so only AUTO flies.
-@pytest.mark.parametrize("stock_square", [
-    "rover",
-    pytest.param("rover-skid", marks=pytest.mark.xfail(
-        strict=True, raises=AssertionError,
-        reason="issue 13 item 3 against issue 8: corners that pass through their waypoints "
-               "swerve out up to ~0.3 x the radius; on the skid that costs the whole-run RMS "
-               "(0.112 m against AUTO's 0.156 m, ratio 0.72; with path.swerve_yaw_rate_rad_s: "
-               "0 it was 0.21 but the waypoints were missed by 0.25 m; docs/ARDUPILOT.md)")),
-], indirect=True)
+# The daemon's flight is the stock square the tests above judge (the same module
+# fixture instance, per model), so only AUTO flies.
 def test_stock_config_cross_track_on_the_square_is_at_most_half_of_auto_s(
         ardupilot: ArduPilotDist, tmp_path: Path, stock_square: Flight) -> None:
     ours = stock_square
@@ -187,13 +178,6 @@ def test_stock_config_cross_track_on_the_square_is_at_most_half_of_auto_s(
         f"{theirs_m.cross_track_rms_m:.3f} m\n{_explain(ours)}")
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="issue 8 item 7: with the first leg 90 degrees off the rover's "
-                          "heading the start now rejoins the leg (skid 0.30 -> 0.04 m), but "
-                          "with the pass-through corners (96ad581) cross-track RMS is 0.34 m "
-                          "against AUTO's 0.51 m on the car (0.67, its 1.0 m start S) and "
-                          "0.12 m against 0.15 m on the skid (0.75); docs/ARDUPILOT.md, "
-                          "'The start'")
 def test_stock_config_cross_track_is_at_most_half_of_auto_s_with_the_first_leg_not_ahead(
         ardupilot: ArduPilotDist, tmp_path: Path, stock_square_east: Flight) -> None:
     ours = stock_square_east
