@@ -172,7 +172,10 @@ def start_vertices(
     leg is too short for it, or the plain start's corner ends within
     ``PLAIN_START_OFFSET_M`` of the leg's line (a turn nearly in place: a skid's), the
     start is the plain one: its diagonal to the first waypoint is as near the leg, and
-    it turns one way only.
+    it turns one way only. A start more than 100 deg off (the first leg behind) loops
+    forward the same way: two corners of half its turn past the leg each, then one
+    back onto the leg (``_rejoin_around``), instead of two 90 deg corners and a
+    diagonal to the first waypoint.
     """
     p0, p1 = vertices[0], vertices[1]
     leg = p1 - p0
@@ -208,8 +211,56 @@ def start_vertices(
     side_heading = heading_rad + math.copysign(0.5 * math.pi, deflection)
     side = np.array([math.cos(side_heading), math.sin(side_heading)])
     v1 = p0 + t1_in * ahead
-    return np.vstack([p0, v1, v1 + (t1_out + radius_m * corner_tangent(0.5 * math.pi)) * side,
-                      vertices[1:]]), 2, True
+    v2 = v1 + (t1_out + radius_m * corner_tangent(0.5 * math.pi)) * side
+    if rejoin:
+        around = _rejoin_around(vertices, heading_rad, deflection, radius_m)
+        if around is not None and abs(_lateral(v2 - p0, leg)) > PLAIN_START_OFFSET_M:
+            return around
+    return np.vstack([p0, v1, v2, vertices[1:]]), 2, True
+
+
+def _lateral(offset: FloatArray, leg: FloatArray) -> float:
+    """Signed distance of ``offset`` from the line along ``leg`` (left positive) [m]."""
+    return float((leg[0] * offset[1] - leg[1] * offset[0]) / np.hypot(*leg))
+
+
+def _rejoin_around(vertices: FloatArray, heading_rad: float, deflection: float,
+                   radius_m: float) -> tuple[FloatArray, int, bool] | None:
+    """A start more than 100 deg off the first leg that turns past it and back onto it
+    (``start_vertices``' rejoin): two corners of half the turn past the leg each, the
+    first a turn from rest, then one back by ``_REJOIN_BACK_RAD`` onto the leg's line.
+    None if the leg has no room for it."""
+    p0, p1 = vertices[0], vertices[1]
+    leg = p1 - p0
+    sign = math.copysign(1.0, deflection)
+    back = _REJOIN_BACK_RAD
+    half = 0.5 * (abs(deflection) + back)
+    t1_in, t1_out = (radius_m * t for t in corner_tangents(half, REST_ENTRY_SHARE))
+    t_mid, t_back = radius_m * corner_tangent(half), radius_m * corner_tangent(back)
+    h1, h2 = heading_rad + sign * half, heading_rad + sign * 2.0 * half
+
+    def unit(h: float) -> FloatArray:
+        return np.array([math.cos(h), math.sin(h)])
+
+    ahead = unit(heading_rad)
+    a, b = t1_in, t1_out + t_mid  # the shortest sides that hold the fillets
+    lateral = _lateral(a * ahead + b * unit(h1), leg)
+    approach = _lateral(unit(h2), leg)  # lateral speed of the last side, per metre
+    if lateral * approach >= 0.0:
+        return None  # the last side would not come back to the leg
+    c = -lateral / approach
+    if c < t_mid + t_back:  # too short for its fillets: all three sides longer
+        scale = (t_mid + t_back) / c
+        a, b, c = a * scale, b * scale, c * scale
+    v1 = p0 + a * ahead
+    v2 = v1 + b * unit(h1)
+    v3 = v2 + c * unit(h2)
+    length = float(np.hypot(*leg))
+    along = float(np.dot(v3 - p0, leg)) / length
+    if along + t_back > 0.5 * length:
+        return None
+    return (np.vstack([p0, v1, v2, v3, vertices[1:]]), 3,
+            a - t1_in <= REST_STRAIGHT_RADII * radius_m)
 
 
 def fit_corners(

@@ -69,6 +69,13 @@ SQUARE = Mission("square", ((0.0, 0.0), (0.0, 20.0), (20.0, 20.0), (20.0, 0.0), 
 SQUARE_EAST = Mission("square_east", ((0.0, 0.0), (20.0, 0.0), (20.0, -20.0), (0.0, -20.0),
                                       (0.0, 0.0)))
 
+# The same square, clockwise, starting south and west: its first leg is behind the
+# rover (180 degrees from north), and another runs 90 degrees to its left.
+SQUARE_SOUTH = Mission("square_south", ((0.0, 0.0), (0.0, -20.0), (-20.0, -20.0),
+                                        (-20.0, 0.0), (0.0, 0.0)))
+SQUARE_WEST = Mission("square_west", ((0.0, 0.0), (-20.0, 0.0), (-20.0, 20.0), (0.0, 20.0),
+                                      (0.0, 0.0)))
+
 # Eight lat/lon waypoints, an octagon of 45-degree turns, clockwise, first leg north.
 OCTAGON = Mission("octagon", (
     (0.0, 0.0), (0.0, 12.0), (6.0, 18.0), (14.0, 18.0), (20.0, 12.0), (20.0, 4.0),
@@ -82,7 +89,8 @@ ELL = Mission("ell", ((0.0, 0.0), (0.0, 30.0), (10.0, 30.0)))
 # A WGS-84 tangent plane and ArduPilot's sphere put that end ~0.7 m apart here.
 LONG_LEG = Mission("long_leg", ((0.0, 0.0), (0.0, 20.0), (212.0, 232.0)), frame="global")
 
-MISSIONS = {m.name: m for m in (SQUARE, SQUARE_EAST, OCTAGON, ELL, LONG_LEG)}
+MISSIONS = {m.name: m for m in (SQUARE, SQUARE_EAST, SQUARE_SOUTH, SQUARE_WEST, OCTAGON,
+                                 ELL, LONG_LEG)}
 
 
 def write_local_wpl(path: Path, home: GeoPoint, points_enu: Sequence[tuple[float, float]]) -> Path:

@@ -28,7 +28,7 @@ from .flights import (
     fly_daemon_undisturbed,
 )
 from .judge import max_abs_rate_of_change, waypoints_passed_in_order
-from .missions import LONG_LEG, OCTAGON, SQUARE, SQUARE_EAST, Mission
+from .missions import LONG_LEG, OCTAGON, SQUARE, SQUARE_EAST, SQUARE_SOUTH, Mission
 from .procs import MODELS, STOCK_CONFIG, ArduPilotDist
 
 pytestmark = pytest.mark.timeout(900)
@@ -130,6 +130,24 @@ def test_stock_config_flies_a_square_whose_first_leg_is_not_ahead(
     assert metrics is not None
     assert metrics.worst_waypoint_miss_m <= PASS_M, _explain(flight)
     assert metrics.stop_distance_m <= PASS_M, _explain(flight)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_stock_config_flies_a_square_whose_first_leg_is_behind_it_back_on_the_leg(
+        ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
+    """The first leg south, the rover facing north: the start loops forward and rejoins
+    the leg (a car cannot turn on the spot), so away from the waypoints the rover is on
+    the legs (0.028 / 0.026 m RMS 4 m or more from them, 2026-12-25); the old start's
+    diagonal to the first waypoint kept it off the whole first leg. The loop itself
+    costs the car 0.62 m RMS over the run (AUTO's own loop: 0.82; docs/ARDUPILOT.md,
+    "The start")."""
+    flight = _fly_stock(ardupilot, tmp_path, model, SQUARE_SOUTH)
+    metrics = flight.metrics()
+    assert flight.finished, _explain(flight)
+    assert metrics is not None
+    assert metrics.worst_waypoint_miss_m <= PASS_M, _explain(flight)
+    assert metrics.stop_distance_m <= PASS_M, _explain(flight)
+    assert metrics.cross_track_rms_away_m <= 0.06, _explain(flight)
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -61,6 +61,26 @@ def test_a_start_whose_plain_turn_ends_near_the_leg_turns_one_way_without_an_s(
     assert np.all(curvature * math.copysign(1.0, -heading_deg) >= -1e-9)  # one way only
 
 
+@pytest.mark.parametrize("heading_deg", [180.0, 177.7, -177.7, 150.0, -150.0, 120.0, -110.0])
+def test_a_start_with_the_first_leg_behind_loops_forward_and_rejoins_the_leg(
+        heading_deg: float) -> None:
+    """Over 100 deg off (the first leg behind the rover): two corners past the leg's
+    direction and one back, so the path is on the leg from then on. Before, two 90 deg
+    corners and a diagonal to the first waypoint kept it off the leg for the whole leg
+    (0.87 m RMS from square_south's legs for ArduPilot's car, 0.61 m now)."""
+    limits = dataclasses.replace(LIMITS, start_turn_radius_m=1.0)
+    path = WaypointPath.build(SQUARE_EAST, limits, 0.0, math.radians(heading_deg))
+    xs, ys, th = _track(path, path.waypoint_s[1] - 1.0).T
+    assert th[0] == pytest.approx(math.radians(heading_deg))
+    off = np.abs(ys) > 1e-6
+    rejoined = int(np.nonzero(off)[0].max()) + 1
+    assert xs[rejoined] <= 8.0  # on the leg from here on, to the first waypoint
+    assert np.all(np.abs(ys[rejoined:]) <= 1e-6)
+    assert float(np.abs(ys).max()) <= 3.0  # the loop: at most 3 radii out
+    curvature = [abs(path.geometry_at_s(s)[3]) for s in np.arange(0.0, 12.0, 0.005)]
+    assert max(curvature) <= 1.0 + 1e-6  # never tighter than the start turn
+
+
 def test_the_rejoining_start_stays_nearer_the_first_leg_than_the_diagonal_one_did() -> None:
     """Time-weighted squared distance from the first leg (what cross-track RMS adds up)
     over the first leg, at the default corner radius: 8.4 m^2 s diagonally, 3.8 with
