@@ -200,7 +200,10 @@ def _shape(vertices: FloatArray, index_map: list[int], options: tuple[WaypointOp
         before = rows[-1]
         rows.append(vertices[v])
         position.append(len(rows) - 1)
-        names.append(name[v])
+        # A first waypoint close behind the rover can be unreachable from the start-up
+        # turn (a U-turn into a sharp second leg): its errors say where it comes from.
+        names.append(f"{name[v]} (reached from the start-up turn)" if v == 1 and start_turn
+                     else name[v])
         if v in stop_vertices and v < last:
             stops.append(len(rows) - 1)
             arrival = math.atan2(vertices[v][1] - before[1], vertices[v][0] - before[0])

@@ -211,3 +211,15 @@ def test_a_first_waypoint_further_than_its_radius_or_with_a_hold_is_driven_to() 
         ref.set_mission([start, (20.0, 0.0)], 0, keep_driving=False, options=options)
         assert ref.begin(Pose(0.003, 0.0, 0.0), resume=False) is None
         assert ref.waypoint_index == 0
+
+
+def test_a_first_waypoint_the_start_up_turn_cannot_turn_from_is_refused_naming_the_turn() -> None:
+    """A first waypoint 1 m behind the rover, then a leg 119 deg off: after the forward
+    U-turn the path would reverse on itself there. Refused (as every such corner is),
+    and the error says the start-up turn is how the path got there."""
+    limits = dataclasses.replace(LIMITS, start_turn_radius_m=1.0)
+    second = math.radians(-90.0 - 118.7)
+    points = [(0.0, 0.0), (0.0, -1.0),
+              (10.0 * math.cos(second), -1.0 + 10.0 * math.sin(second))]
+    with pytest.raises(ValueError, match=r"at waypoint 1 \(reached from the start-up turn\)"):
+        WaypointPath.build(points, limits, 0.0, math.radians(90.0))
