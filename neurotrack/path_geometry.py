@@ -183,9 +183,10 @@ def start_vertices(
     if abs(deflection) < _COLLINEAR_RAD:
         return vertices, 0, False
     ahead = np.array([math.cos(heading_rad), math.sin(heading_rad)])
+    if abs(deflection) > math.radians(100.0):
+        return _start_behind(vertices, ahead, heading_rad, deflection, radius_m, rejoin)
     entry = radius_m * corner_tangents(deflection, REST_ENTRY_SHARE)[0]
-    if (rejoin and abs(deflection) <= math.radians(100.0)
-            and entry * math.sin(abs(deflection)) > PLAIN_START_OFFSET_M):
+    if rejoin and entry * math.sin(abs(deflection)) > PLAIN_START_OFFSET_M:
         off = abs(deflection)
         back = min(off, _REJOIN_BACK_RAD)
         out = off + back  # the first corner turns past the leg's direction by ``back``
@@ -204,17 +205,25 @@ def start_vertices(
             v1 = p0 + k * math.sin(back) * ahead
             v2 = p0 + (along / length) * leg
             return np.vstack([p0, v1, v2, vertices[1:]]), 2, share == REST_ENTRY_SHARE
-    if abs(deflection) <= math.radians(100.0):
-        reach = min(entry, 0.5 * float(np.hypot(*leg)))
-        return np.vstack([p0, p0 + reach * ahead, vertices[1:]]), 1, True
+    reach = min(entry, 0.5 * float(np.hypot(*leg)))
+    return np.vstack([p0, p0 + reach * ahead, vertices[1:]]), 1, True
+
+
+def _start_behind(vertices: FloatArray, ahead: FloatArray, heading_rad: float,
+                  deflection: float, radius_m: float, rejoin: bool
+                  ) -> tuple[FloatArray, int, bool]:
+    """``start_vertices`` more than 100 deg off the first leg: a 90 deg turn from rest,
+    then the rest, or (``rejoin``, if that plain start strays from the leg's line)
+    ``_rejoin_around``'s loop."""
+    p0, leg = vertices[0], vertices[1] - vertices[0]
     t1_in, t1_out = (radius_m * t for t in corner_tangents(0.5 * math.pi, REST_ENTRY_SHARE))
     side_heading = heading_rad + math.copysign(0.5 * math.pi, deflection)
     side = np.array([math.cos(side_heading), math.sin(side_heading)])
     v1 = p0 + t1_in * ahead
     v2 = v1 + (t1_out + radius_m * corner_tangent(0.5 * math.pi)) * side
-    if rejoin:
+    if rejoin and abs(_lateral(v2 - p0, leg)) > PLAIN_START_OFFSET_M:
         around = _rejoin_around(vertices, heading_rad, deflection, radius_m)
-        if around is not None and abs(_lateral(v2 - p0, leg)) > PLAIN_START_OFFSET_M:
+        if around is not None:
             return around
     return np.vstack([p0, v1, v2, vertices[1:]]), 2, True
 
@@ -263,6 +272,11 @@ def _rejoin_around(vertices: FloatArray, heading_rad: float, deflection: float,
             a - t1_in <= REST_STRAIGHT_RADII * radius_m)
 
 
+def _entry_shares(n: int, entry_share: FloatArray | None) -> FloatArray:
+    """Every vertex's entry clothoid share: as given, or the symmetric fillet's."""
+    return np.full(n, CLOTHOID_SHARE) if entry_share is None else entry_share
+
+
 def fit_corners(
     vertices: FloatArray, radius_m: float | FloatArray, name_of: list[str],
     entry_share: FloatArray | None = None,
@@ -278,7 +292,7 @@ def fit_corners(
     lengths = np.hypot(legs[:, 0], legs[:, 1])
     headings = np.arctan2(legs[:, 1], legs[:, 0])
     n = len(vertices)
-    share = np.full(n, CLOTHOID_SHARE) if entry_share is None else entry_share
+    share = _entry_shares(n, entry_share)
     deflection = np.zeros(n)
     unit_in, unit_out = np.zeros(n), np.zeros(n)
     for i in range(1, n - 1):
@@ -312,6 +326,7 @@ def lay_pieces(
     and ``entry_share`` as from and to :func:`fit_corners`."""
     legs = np.diff(vertices, axis=0)
     headings = np.arctan2(legs[:, 1], legs[:, 0])
+    share = _entry_shares(len(vertices), entry_share)
     rows: list[tuple[float, ...]] = []
     vertex_s = np.zeros(len(vertices))
     x, y, s = float(vertices[0, 0]), float(vertices[0, 1]), 0.0
@@ -334,8 +349,7 @@ def lay_pieces(
         if deflection[i] == 0.0 or radius[i] <= 0.0:
             continue
         r = float(radius[i])
-        shape = (corner_pieces(float(deflection[i])) if entry_share is None
-                 else corner_pieces(float(deflection[i]), float(entry_share[i])))
+        shape = corner_pieces(float(deflection[i]), float(share[i]))
         start = s
         for k0, c, length in shape:
             add(length * r, th, k0 / r, c / (r * r))
