@@ -89,6 +89,8 @@ ROWS: tuple[tuple[str, str, str], ...] = (
     ("yaw-rate sign changes (over 0.1 rad/s)", "yaw_rate_sign_changes", "d"),
     ("max |dv/dt| over 0.25 s [m/s^2]", "max_abs_dv_dt_mps2", ".2f"),
     ("waypoints passed within 0.3 m", "waypoints_passed", "d"),
+    ("distance driven, engage to stop [m]", "distance_m", ".2f"),
+    ("mean speed, first motion to stop [m/s]", "moving_speed_mps", ".3f"),
 )
 
 

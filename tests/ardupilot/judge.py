@@ -265,6 +265,13 @@ class RunMetrics:
     yaw_rate_sign_changes: int
     max_abs_dv_dt_mps2: float
     waypoints_passed: int
+    distance_m: float  # true track length from engage to the mission's end
+    moving_speed_mps: float | None  # distance over the time from first motion to the end
+
+
+def track_length_m(track: Sequence[Sample]) -> float:
+    """The length of a track [m], sample to sample."""
+    return sum(math.hypot(b.x_m - a.x_m, b.y_m - a.y_m) for a, b in itertools.pairwise(track))
 
 
 def run_metrics(track: Sequence[Sample], yaw_rates: Sequence[RateSample],
@@ -283,6 +290,7 @@ def run_metrics(track: Sequence[Sample], yaw_rates: Sequence[RateSample],
     end = mission_end_s(run)
     driven = waypoints[1:] if len(waypoints) > 1 else waypoints
     span_end = end if end is not None else run[-1].t_s
+    distance = track_length_m(window(run, engage_s, span_end))
     return RunMetrics(
         cross_track_rms_m=cross_track_rms_m(window(run, engage_s, span_end), waypoints),
         cross_track_rms_away_m=cross_track_rms_m(
@@ -297,4 +305,7 @@ def run_metrics(track: Sequence[Sample], yaw_rates: Sequence[RateSample],
         max_abs_dv_dt_mps2=max_abs_rate_of_change(
             [v for v in speeds if engage_s <= v.t_s <= span_end], accel_span_s),
         waypoints_passed=waypoints_passed_in_order(run, driven, pass_radius_m),
+        distance_m=distance,
+        moving_speed_mps=(None if end is None or moved is None or end <= moved
+                          else distance / (end - moved)),
     )

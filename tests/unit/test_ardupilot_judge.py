@@ -141,6 +141,10 @@ def test_run_metrics_of_a_perfect_square_run() -> None:
     assert metrics.mission_time_s == len(pts) - 5 - 1.0
     assert metrics.waypoints_passed == 4
     assert metrics.max_abs_dv_dt_mps2 == 0.0
+    # Driven until the mission's end, the last sample away from the final position,
+    # (0, 1) at t = 41: 39 of the 40 m; moving from t = 3.
+    assert metrics.distance_m == pytest.approx(39.0)
+    assert metrics.moving_speed_mps == pytest.approx(39.0 / 38.0)
 
 
 def test_window_speed_does_not_read_position_steps_as_speed() -> None:
