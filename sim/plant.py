@@ -8,7 +8,12 @@ message rate or clock speed. Around it the plant adds
 * a sensor: Gaussian position and heading noise, a constant heading bias and a
   latency (a measurement at time t describes the true state at t - latency),
 * per-message link loss and frame corruption draws for the endpoints,
-* the scripted faults of :mod:`.faults`, and
+* the scripted faults of :mod:`.faults`,
+* a steering kind (:class:`Steering`): a skid turns in place like the unicycle; a car's
+  yaw rate is bounded by its speed over its tightest turning radius, and with a zero
+  speed target under ArduPilot's ATC_STOP_SPEED it coasts (ArduPilot cuts the throttle
+  there; its SITL car rolls on, docs/ARDUPILOT.md, "Where our simulator and ArduPilot
+  differ"), and
 * the vehicle state an endpoint needs to share: mode, armed, reboots.
 
 Noise is drawn once per physics step from a seeded generator, so a run is
@@ -87,6 +92,55 @@ def default_rover_params() -> RoverParams:
     return RoverParams(lag_k=10.0, limits=limits)
 
 
+UNKNOWN, CAR, SKID = "unknown", "car", "skid"
+STEERING_KINDS = (UNKNOWN, CAR, SKID)
+
+
+@dataclass(frozen=True, slots=True)
+class Steering:
+    """How the simulated rover steers.
+
+    Attributes:
+        kind: ``"unknown"`` (the unicycle, and an autopilot that answers no steering
+            parameters), ``"skid"`` (the unicycle: it turns in place) or ``"car"``.
+        min_turn_radius_m: a car's tightest turn [m]: |w| <= |v| / radius, so it
+            cannot turn in place (ArduPilot's SITL car: ~0.9 m; a vx 0, 0.5 rad/s
+            setpoint turned it 0.00 rad in 4 s).
+        stop_speed_mps: ATC_STOP_SPEED [m/s]: a car with a zero speed target at or under
+            it has its throttle cut and coasts (ArduPilot's ``get_throttle_out_stop``).
+        coast_tau_s: a coasting car's speed decays with this time constant [s]
+            (ArduPilot's SITL car: 0.074 m/s to 0 in ~2.7 s in its dataflash THR).
+    """
+
+    kind: str = UNKNOWN
+    min_turn_radius_m: float = 0.9
+    stop_speed_mps: float = 0.1
+    coast_tau_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in STEERING_KINDS:
+            raise ValueError(f"steering kind must be one of {', '.join(STEERING_KINDS)}, "
+                             f"got {self.kind!r}")
+        for name in ("min_turn_radius_m", "stop_speed_mps", "coast_tau_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"steering {name} must be a finite number > 0, got {value}")
+
+    def drive(self, cmd: Command, state: RoverState, lag_k: float | None, dt_s: float) -> Command:
+        """The command the wheels get over one step from ``state`` (a car's rules)."""
+        if self.kind != CAR:
+            return cmd
+        v = cmd.v
+        if cmd.v == 0.0 and abs(state.v) <= self.stop_speed_mps:
+            # Throttle cut: the speed decays by exp(-t / tau). Through a first-order lag
+            # of rate k that is the demand v (1 - 1 / (k tau)); ideal actuators take the
+            # decayed speed itself.
+            v = (state.v * math.exp(-dt_s / self.coast_tau_s) if lag_k is None
+                 else state.v * (1.0 - 1.0 / (lag_k * self.coast_tau_s)))
+        w_max = abs(state.v) / self.min_turn_radius_m
+        return Command(v, min(max(cmd.w, -w_max), w_max))
+
+
 @dataclass(frozen=True, slots=True)
 class PlantConfig:
     """Everything that defines one simulated rover.
@@ -98,6 +152,7 @@ class PlantConfig:
         slip_factor: body speed / wheel speed, in (0, 1] (1 = no slip).
         sensor: the pose sensor model.
         seed: seed of the noise and loss generators.
+        steering: car or skid (:class:`Steering`).
     """
 
     rover: RoverParams = field(default_factory=default_rover_params)
@@ -106,6 +161,7 @@ class PlantConfig:
     slip_factor: float = 1.0
     sensor: SensorModel = SensorModel()
     seed: int = 0
+    steering: Steering = Steering()
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.physics_hz) and 0.0 < self.physics_hz <= 10_000.0):
@@ -204,6 +260,7 @@ class Plant:
         self._history.append(_Sample(0.0, self._state, self._next_noise()))
         self._next_event = 0
         self._has_slip = any(f.kind == "wheel_slip" for f in self.faults.faults)
+        self._is_car = config.steering.kind == CAR
         self._listeners: list[Callable[[StepRecord], None]] = []
         self._mode = boot_mode
         self._armed = armed
@@ -350,6 +407,9 @@ class Plant:
         if self._has_slip:
             slip *= self.faults.slip_factor(t)
         wheels = applied if slip == 1.0 else Command(applied.v * slip, applied.w * slip)
+        if self._is_car:
+            wheels = self.config.steering.drive(wheels, self._state, self.config.rover.lag_k,
+                                                self.dt_s)
         self._state = step_rover(self.config.rover, self._state, wheels, self.dt_s)
         self._k += 1
         self._history.append(_Sample(self._k * self.dt_s, self._state, self._next_noise()))

@@ -26,7 +26,7 @@ from neurotrack.rover import RoverLimits, RoverParams
 
 from .faults import FaultFileError, FaultSchedule
 from .mavlink_vehicle import VehicleConfig
-from .plant import PlantConfig, SensorModel
+from .plant import STEERING_KINDS, UNKNOWN, PlantConfig, SensorModel, Steering
 from .runner import CanOptions, SimOptions, Simulator
 
 DEFAULT_MAVLINK = "udpout:127.0.0.1:14550"
@@ -140,6 +140,14 @@ def build_parser() -> argparse.ArgumentParser:
                        help="the rover's largest turn rate [rad/s] (default 2)")
     world.add_argument("--max-yaw-accel", type=_positive, default=6.0, metavar="RAD/S2",
                        help="the rover's largest turn-rate change [rad/s^2] (default 6)")
+    world.add_argument("--steering", choices=STEERING_KINDS, default=UNKNOWN,
+                       help="car: yaw rate at most speed / --min-turn-radius, and a zero "
+                            "speed target under 0.1 m/s coasts, as ArduPilot's SITL car; "
+                            "skid: turns in place; both answer the servo functions that tell "
+                            "them apart (SERVO1/3_FUNCTION). unknown (default): a skid that "
+                            "answers no parameters")
+    world.add_argument("--min-turn-radius", type=_positive, default=0.9, metavar="M",
+                       help="a car's tightest turn [m] (default 0.9, ArduPilot's SITL car)")
     world.add_argument("--slip", type=_positive, default=1.0, metavar="F",
                        help="body speed / wheel speed in (0, 1] (default 1)")
     sensor = p.add_argument_group("sensor")
@@ -208,7 +216,8 @@ def options_from_args(args: argparse.Namespace) -> SimOptions:
     limits = RoverLimits(args.max_speed, args.max_accel, args.max_yaw_rate, args.max_yaw_accel)
     sensor = SensorModel(args.noise[0], args.noise[1], args.heading_bias, args.latency, args.loss)
     plant = PlantConfig(RoverParams(lag_k=args.lag_k, limits=limits), args.physics_hz,
-                        args.start, args.slip, sensor, args.seed)
+                        args.start, args.slip, sensor, args.seed,
+                        Steering(args.steering, min_turn_radius_m=args.min_turn_radius))
     vehicle = None
     if mavlink_url is not None:
         key = read_signing_key(args.signing_key) if args.signing_key is not None else None

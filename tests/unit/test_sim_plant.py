@@ -8,7 +8,7 @@ import statistics
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from neurotrack.sim.plant import Plant, PlantConfig, SensorModel
+from neurotrack.sim.plant import Plant, PlantConfig, SensorModel, Steering
 
 from neurotrack.geometry import Command, Pose
 from neurotrack.rover import RoverLimits, RoverParams
@@ -230,3 +230,64 @@ def test_any_batching_of_physics_steps_gives_the_same_trajectory(
     a.advance_to(3.0)
     b.advance_to(3.0)
     assert a.state == b.state
+
+
+# -- steering: a car's rules (ArduPilot's SITL car, docs/ARDUPILOT.md parity table) -----------
+
+LAGGED = RoverParams(lag_k=10.0, limits=RoverLimits(2.0, 2.0, 2.0, 6.0))
+
+
+def test_a_car_cannot_turn_in_place_and_a_skid_can() -> None:
+    car = _plant(rover=LAGGED, steering=Steering("car"))
+    skid = _plant(rover=LAGGED, steering=Steering("skid"))
+    for plant in (car, skid):
+        plant.command(Command(0.0, 0.5), 0.0)
+        plant.advance_to(4.0)
+    assert car.state.theta == 0.0
+    assert skid.state.theta == pytest.approx(2.0, abs=0.06)  # 0.5 rad/s, less the lag
+
+
+@pytest.mark.parametrize("radius_m", [0.5, 0.9, 2.0])
+def test_a_car_turns_no_tighter_than_its_turning_radius(radius_m: float) -> None:
+    plant = _plant(rover=LAGGED, steering=Steering("car", min_turn_radius_m=radius_m))
+    plant.command(Command(0.8, 2.0), 0.0)  # asks for a 0.4 m circle
+    plant.advance_to(3.0)
+    s = plant.state
+    assert s.v == pytest.approx(0.8, abs=1e-6)
+    assert abs(s.w) == pytest.approx(min(0.8 / radius_m, 2.0), rel=0.02)
+
+
+def test_a_car_under_the_stop_speed_with_a_zero_target_coasts_on() -> None:
+    # ArduPilot cuts the throttle (ATC_STOP_SPEED 0.1 m/s); the SITL car rolled from
+    # 0.074 m/s to standstill in ~2.7 s. The plant: the speed decays with tau = 1 s.
+    car = _plant(rover=LAGGED, steering=Steering("car"))
+    skid = _plant(rover=LAGGED, steering=Steering("skid"))
+    for plant in (car, skid):
+        plant.command(Command(0.08, 0.0), 0.0)
+        plant.advance_to(3.0)
+        plant.command(Command(0.0, 0.0), 3.0)
+    x0 = car.state.x
+    car.advance_to(4.0)
+    skid.advance_to(4.0)
+    assert car.state.v == pytest.approx(0.08 * math.exp(-1.0), rel=0.03)
+    assert skid.state.v == pytest.approx(0.0, abs=1e-4)  # the lag, k = 10 1/s
+    car.advance_to(12.0)
+    assert car.state.x - x0 == pytest.approx(0.08 * 1.0, rel=0.05)  # v0 tau in all
+
+
+def test_a_car_above_the_stop_speed_brakes_then_coasts_from_the_stop_speed() -> None:
+    car = _plant(rover=LAGGED, steering=Steering("car"))
+    car.command(Command(0.8, 0.0), 0.0)
+    car.advance_to(3.0)
+    car.command(Command(0.0, 0.0), 3.0)
+    car.advance_to(3.5)  # the lag brakes: 0.8 e^-5 would be 0.005 m/s
+    assert 0.05 < car.state.v <= 0.1
+
+
+@pytest.mark.parametrize(("field_name", "value", "named"), [
+    ("kind", "tank", "steering kind"), ("min_turn_radius_m", 0.0, "min_turn_radius_m"),
+    ("stop_speed_mps", -0.1, "stop_speed_mps"), ("coast_tau_s", math.nan, "coast_tau_s")])
+def test_a_bad_steering_setting_is_refused_naming_it(field_name: str, value: object,
+                                                     named: str) -> None:
+    with pytest.raises(ValueError, match=named):
+        Steering(**{field_name: value})  # type: ignore[arg-type]
