@@ -76,7 +76,7 @@ from .ardupilot_rules import (
     interpret_setpoint,
     statustext_chunks,
 )
-from .plant import Plant
+from .plant import CAR, SKID, Plant
 from .text_echo import TextEcho
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -90,14 +90,24 @@ _HEADER_LEN = 10  # MAVLink 2: magic, len, flags x2, seq, sysid, compid, msgid x
 
 STREAMED = {  # message id -> name; 1 Hz by default (but ON_REQUEST), as a fresh ArduPilot link
     0: "HEARTBEAT", 1: "SYS_STATUS", 30: "ATTITUDE", 32: "LOCAL_POSITION_NED",
-    33: "GLOBAL_POSITION_INT", 49: "GPS_GLOBAL_ORIGIN",
+    33: "GLOBAL_POSITION_INT", 49: "GPS_GLOBAL_ORIGIN", 242: "HOME_POSITION",
 }  # fmt: skip
 # ArduPilot SITL set its mode again this long after its start-up ended (the RC mode
 # switch's first reading): a GUIDED set in between was overwritten [s].
 MODE_SWITCH_READ_S = 0.4
 # Sent only when asked (REQUEST_MESSAGE, or a SET_MESSAGE_INTERVAL): ArduPilot Rover
 # does not stream GPS_GLOBAL_ORIGIN by default (docs/ARDUPILOT.md, "streams").
-ON_REQUEST = frozenset({49})
+# HOME_POSITION neither: ArduPilot sends it once when home is set (and when asked).
+ON_REQUEST = frozenset({49, 242})
+# PARAM_VALUE answers by steering kind: the servo functions tell a car from a skid
+# (ardurover --model rover / rover-skid), FRAME_CLASS is 1 on both (type: MAV_PARAM_TYPE).
+_PARAM_INT8, _PARAM_INT16, _PARAM_REAL32 = 2, 4, 9
+STEERING_PARAMS = {
+    CAR: {"FRAME_CLASS": (1.0, _PARAM_INT8), "SERVO1_FUNCTION": (26.0, _PARAM_INT16),
+          "SERVO3_FUNCTION": (70.0, _PARAM_INT16)},
+    SKID: {"FRAME_CLASS": (1.0, _PARAM_INT8), "SERVO1_FUNCTION": (73.0, _PARAM_INT16),
+           "SERVO3_FUNCTION": (74.0, _PARAM_INT16)},
+}
 _MANUAL_INPUT_MODES = {"MANUAL", "ACRO", "STEERING", "HOLD"}
 _POSE_MESSAGES = frozenset({30, 32, 33})  # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT
 
@@ -173,6 +183,12 @@ class VehicleConfig:
             raise ValueError(f"signing key must be 32 bytes, got {len(self.signing_key)}")
 
 
+def mav_mission_ack(mav: Any, msg: Any, result: int) -> Any:
+    """A MISSION_ACK of ``result`` to the sender of ``msg``, for its mission type."""
+    return mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(), result,
+                                  getattr(msg, "mission_type", 0))
+
+
 class MavlinkVehicle:
     """The simulated autopilot on one MAVLink link.
 
@@ -223,6 +239,7 @@ class MavlinkVehicle:
         self._mode_epoch = self.plant.mode_changes
         self._text_id = 0
         self._boot_seen = self.plant.boot_count
+        self._home_sent = False  # HOME_POSITION, once the origin is set after each boot
         self._startup_done = False
         self._startup_step = 0  # boot-mode overwrites done: end of start-up, mode switch
         if self.config.mode_reset_s is not None and not self.plant.armed:
@@ -303,6 +320,9 @@ class MavlinkVehicle:
             self._target = None
             self._mode_epoch = self.plant.mode_changes
         self._update_guided(now)
+        if not self._home_sent and self._origin_known(now):
+            self._home_sent = True
+            self._send_message(242, now)
         self._send_streams(now)
 
     def _log_state(self, now: float) -> None:
@@ -402,15 +422,19 @@ class MavlinkVehicle:
             return self._heartbeat(mav)
         if msg_id == 1:
             return mav.sys_status_encode(0, 0, 0, 100, 12600, 100, 90, 0, 0, 0, 0, 0, 0)
-        if msg_id == 49:
+        if msg_id in (49, 242):
             if not self._origin_known(now):
                 return None
             cfg = self.config
             origin_lat_e7, origin_lon_e7 = enu_to_latlon_e7(*self._origin_enu, cfg.home_lat_deg,
                                                             cfg.home_lon_deg)
-            return mav.gps_global_origin_encode(
-                origin_lat_e7, origin_lon_e7, round(cfg.home_alt_m * 1000.0), int(now * 1e6),
-            )
+            alt_mm = round(cfg.home_alt_m * 1000.0)
+            if msg_id == 242:  # home is the origin: where the rover stood at its first fix
+                return mav.home_position_encode(origin_lat_e7, origin_lon_e7, alt_mm, 0.0, 0.0,
+                                                0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+                                                int(now * 1e6))
+            return mav.gps_global_origin_encode(origin_lat_e7, origin_lon_e7, alt_mm,
+                                                int(now * 1e6))
         m = self.plant.measure(now)
         if m is None:
             self._count("pose_suppressed")
@@ -538,6 +562,27 @@ class MavlinkVehicle:
         elif kind == "SET_MODE":
             result = self._set_mode(msg.base_mode, msg.custom_mode, now)
             self._ack(msg, mavlink.MAVLINK_MSG_ID_SET_MODE, result)
+        elif kind == "PARAM_REQUEST_READ":
+            self._on_param_read(msg, now)
+        elif kind == "MISSION_COUNT":
+            # This vehicle flies no AUTO: it says so, rather than leave a GCS waiting
+            # (ArduPilot accepts the upload; docs/ARDUPILOT.md, parity table).
+            self._send(mav_mission_ack(self.conn.mav, msg, mavlink.MAV_MISSION_UNSUPPORTED), now)
+
+    def _on_param_read(self, msg: Any, now: float) -> None:
+        """PARAM_VALUE for a parameter this vehicle has (by name, or index >= 0); none
+        for another, as ArduPilot sends nothing for a name it does not know."""
+        table = STEERING_PARAMS.get(self.plant.config.steering.kind, {})
+        names = list(table)
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
+        if msg.param_index >= 0:
+            name = names[msg.param_index] if msg.param_index < len(names) else ""
+        if name not in table:
+            self._count("param_unknown")
+            return
+        value, kind = table[name]
+        self._send(self.conn.mav.param_value_encode(name.encode("ascii"), value, kind,
+                                                    len(names), names.index(name)), now)
 
     def _on_setpoint(self, msg: Any, now: float) -> None:
         if self.plant.mode != GUIDED or not self._origin_known(now):

@@ -22,7 +22,7 @@ import pytest
 from neurotrack.sim.ardupilot_rules import statustext_chunks
 from neurotrack.sim.faults import Fault, FaultSchedule
 from neurotrack.sim.mavlink_vehicle import VehicleConfig
-from neurotrack.sim.plant import PlantConfig
+from neurotrack.sim.plant import PlantConfig, Steering
 from neurotrack.sim.runner import SimOptions, Simulator
 from pymavlink import mavutil
 
@@ -160,8 +160,9 @@ class Rig:
 def _options(port: int, **vehicle: Any) -> SimOptions:
     faults = vehicle.pop("faults", FaultSchedule())
     start = vehicle.pop("start", Pose(0.0, 0.0, 0.0))
+    steering = vehicle.pop("steering", Steering())
     limits = RoverLimits(3.0, 4.0, 2.0, 8.0)
-    plant = PlantConfig(RoverParams(lag_k=20.0, limits=limits), 200.0, start)
+    plant = PlantConfig(RoverParams(lag_k=20.0, limits=limits), 200.0, start, steering=steering)
     config = VehicleConfig(url=f"udpout:127.0.0.1:{port}", **vehicle)
     return SimOptions(plant, config, faults=faults, speedup=SPEEDUP)
 
@@ -627,3 +628,52 @@ async def test_the_vehicle_serves_listening_connection_strings_like_an_autopilot
         stop.set()
         await asyncio.wait_for(task, 10.0)
         conn.close()
+
+
+async def _param(rig: Rig, name: str, index: int = -1) -> Any:
+    rig.companion.conn.mav.param_request_read_send(1, 1, name.encode("ascii"), index)
+    return await rig.companion.recv(
+        "PARAM_VALUE", 1.0, lambda m: index >= 0 or m.param_id.rstrip("\x00") == name)
+
+
+@pytest.mark.parametrize(("kind", "servo1", "servo3"), [("car", 26, 70), ("skid", 73, 74)])
+async def test_a_car_or_skid_answers_the_servo_functions_that_tell_them_apart(
+        rig_factory: Any, kind: str, servo1: int, servo3: int) -> None:
+    # ardurover --model rover: SERVO1_FUNCTION 26 (GroundSteering), SERVO3_FUNCTION 70;
+    # --model rover-skid: 73 and 74 (ThrottleLeft/Right); FRAME_CLASS 1 on both.
+    rig = await rig_factory(steering=Steering(kind))
+    one = await _param(rig, "SERVO1_FUNCTION")
+    three = await _param(rig, "SERVO3_FUNCTION")
+    frame = await _param(rig, "FRAME_CLASS")
+    assert (one.param_value, three.param_value, frame.param_value) == (servo1, servo3, 1)
+    assert one.param_count == 3
+    by_index = await _param(rig, "", one.param_index)
+    assert by_index.param_id.rstrip("\x00") == "SERVO1_FUNCTION"
+
+
+async def test_a_parameter_the_vehicle_lacks_gets_no_answer(rig_factory: Any) -> None:
+    car = await rig_factory(steering=Steering("car"))
+    assert await _param(car, "NO_SUCH_PARAM") is None
+    unknown = await rig_factory()  # the default: a vehicle that answers no parameters
+    assert await _param(unknown, "SERVO1_FUNCTION") is None
+
+
+async def test_home_position_comes_once_when_the_origin_is_set(rig_factory: Any) -> None:
+    rig = await rig_factory(origin_delay_s=2.0)
+    home = await rig.companion.recv("HOME_POSITION", 4.0 / SPEEDUP + 1.0)
+    assert home is not None
+    assert rig.t_s >= 2.0
+    assert (home.latitude, home.longitude) == (-353632620, 1491652370)
+    assert await rig.companion.recv("HOME_POSITION", 3.0 / SPEEDUP) is None  # once
+    rig.companion.request_message(242)
+    assert await rig.companion.recv("HOME_POSITION", 2.0) is not None  # and when asked
+
+
+async def test_a_mission_upload_to_the_vehicle_is_answered_unsupported_not_left_waiting(
+        rig_factory: Any) -> None:
+    rig = await rig_factory()
+    rig.companion.conn.mav.mission_count_send(1, 1, 3, 0)
+    ack = await rig.companion.recv("MISSION_ACK", 2.0)
+    assert ack is not None
+    assert ack.type == mavlink.MAV_MISSION_UNSUPPORTED
+    assert (ack.target_system, ack.target_component) == (1, 191)

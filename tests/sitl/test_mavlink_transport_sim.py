@@ -12,14 +12,15 @@ from pathlib import Path
 import pytest
 from neurotrack.service.mavlink.engage import EngageRefusedError
 from neurotrack.service.mavlink.transport import MavlinkTransport
-from neurotrack.service.transports.base import PoseSample
+from neurotrack.service.transports.base import PoseSample, VehicleSteering
 from neurotrack.sim.faults import Fault, FaultSchedule
 from neurotrack.sim.mavlink_vehicle import VehicleConfig
+from neurotrack.sim.plant import PlantConfig, Steering
 from neurotrack.sim.runner import SimOptions, Simulator
 
 from neurotrack.geometry import Command, Pose
 from neurotrack.link.clock import ScaledClock
-from tests.contract.test_mavlink_transport import wait_for
+from tests.contract.test_mavlink_transport import first, wait_for
 from tests.contract.test_transport_contract import mavlink_options
 
 
@@ -155,3 +156,28 @@ async def test_against_the_simulator_pose_rate_recovers_after_a_reboot(tmp_path:
         await asyncio.wait_for(sim.communicate(), 30.0)
     recent = [t for t in stamps if t > rebooted_s + 1.0]  # the last 1.5 s
     assert len(recent) / 1.5 > 15.0  # back near 20 Hz, not the 1 Hz a rebooted vehicle sends
+
+
+@pytest.mark.parametrize(("kind", "evidence"), [
+    ("car", "SERVO1_FUNCTION=26,SERVO3_FUNCTION=70"),
+    ("skid", "SERVO1_FUNCTION=73,SERVO3_FUNCTION=74"),
+])
+async def test_against_the_simulator_the_steering_kind_comes_from_its_servo_functions(
+        kind: str, evidence: str) -> None:
+    speedup = 5.0
+    transport = MavlinkTransport(mavlink_options())
+    opening = asyncio.create_task(transport.open())
+    await wait_for(lambda: transport.link.local_port is not None)
+    vehicle = VehicleConfig(url=f"udpout:127.0.0.1:{transport.link.local_port}")
+    sim = Simulator(SimOptions(PlantConfig(steering=Steering(kind)), vehicle, speedup=speedup),
+                    ScaledClock(speedup))
+    stop = asyncio.Event()
+    running = asyncio.create_task(sim.run(stop))
+    try:
+        await asyncio.wait_for(opening, 30.0)
+        steering = await first(transport, VehicleSteering, timeout_s=10.0)
+        assert (steering.kind, steering.evidence) == (kind, evidence)
+    finally:
+        stop.set()
+        await asyncio.wait_for(running, 10.0)
+        await transport.close()
