@@ -10,6 +10,7 @@ other rule here is its default behaviour.
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -22,7 +23,17 @@ from neurotrack.link.ardupilot import GUIDED_TIMEOUT_TEXT
 from . import actions as op
 from .conftest import SPEEDUP
 from .observer import MODE
-from .parity import Peer, _acks, ardupilot_peer, setpoint, sim_peer, stream_setpoints
+from .parity import (
+    Peer,
+    _acks,
+    _position,
+    _ready_and_guided,
+    _yaw,
+    ardupilot_peer,
+    setpoint,
+    sim_peer,
+    stream_setpoints,
+)
 from .procs import ArduPilotDist
 
 pytestmark = pytest.mark.timeout(300)
@@ -53,6 +64,14 @@ def booting_peer(request: pytest.FixtureRequest, ardupilot: ArduPilotDist,
     starts its clock on that connection; our simulator at process start, so it gets
     a 10 s start-up (the same rule, long enough to be seen)."""
     with _peer(request.param, ardupilot, tmp_path, "--mode-reset", "10") as made:
+        yield made
+
+
+@pytest.fixture(params=["ardupilot", "sim"])
+def car_peer(request: pytest.FixtureRequest, ardupilot: ArduPilotDist,
+             tmp_path: Path) -> Iterator[Peer]:
+    """ArduPilot's SITL car (``--model rover``), or our simulator as one (``--steering car``)."""
+    with _peer(request.param, ardupilot, tmp_path, *SIM_ARGS, "--steering", "car") as made:
         yield made
 
 
@@ -151,3 +170,26 @@ def test_setpoints_do_nothing_outside_guided(peer: Peer) -> None:
         time.sleep(0.1 / obs.speedup)
     moved = [abs(r.vn_mps) + abs(r.ve_mps) for r in obs.fused[start:]]
     assert max(moved, default=0.0) < 0.05
+
+
+def test_a_car_names_its_steering_servo_cannot_turn_in_place_and_coasts_after_a_zero_target(
+        car_peer: Peer) -> None:
+    obs = car_peer.obs
+    car_peer.wait_ready()
+    assert op.get_param(obs, "SERVO1_FUNCTION") == 26  # GroundSteering: a car
+    assert op.get_param(obs, "SERVO3_FUNCTION") == 70
+    _ready_and_guided(car_peer)
+    x0, y0 = _position(obs)
+    yaw0 = _yaw(obs)
+    stream_setpoints(obs, 4.0, 0.0, 0.5)  # vx 0, 0.5 rad/s: a skid would turn 2 rad
+    x1, y1 = _position(obs)
+    assert abs(math.remainder(_yaw(obs) - yaw0, math.tau)) < 0.05
+    assert math.hypot(x1 - x0, y1 - y0) < 0.05
+    stream_setpoints(obs, 4.0, 0.8, 0.0)
+    stream_setpoints(obs, 1.0, 0.0, 0.0)  # braked under ATC_STOP_SPEED, the throttle is cut
+    x2, y2 = _position(obs)
+    stream_setpoints(obs, 4.0, 0.0, 0.0)
+    x3, y3 = _position(obs)
+    # ArduPilot's car rolled 0.13 m on in the 2 s after the first; a skid, or our
+    # simulator before the rule, stands still within its lag.
+    assert math.hypot(x3 - x2, y3 - y2) >= 0.03

@@ -107,3 +107,27 @@ def test_sigterm_streams_zero_setpoints_to_the_rover_and_exits_0_within_1_s(
     assert all(t >= first_zero_t + 3.0 - 0.01 for t in timeouts), (first_zero_t, timeouts)
     assert abs(truth[-1].v) < 0.01
     assert "event=stopped zero_setpoints=" in sitl.daemon_text()
+
+
+def test_stock_config_drives_a_car_whose_first_leg_is_not_ahead_forward_through_every_waypoint(
+        sitl: Sitl) -> None:
+    # Issue 8's deadlock, on our simulator: a car (it cannot turn in place, and a zero
+    # target under 0.1 m/s coasts) facing north with its first leg east. The daemon
+    # reads "car" from the simulator's servo functions and plans a forward S onto the leg.
+    # Legs of 15 m: the stock car corner passes through its waypoint on a leg of about
+    # 10 m or more after the S (tests/small_missions.py).
+    square = [(15.0, 0.0), (15.0, 15.0), (0.0, 15.0), (0.0, 0.0)]
+    sitl.start_daemon("--auto-engage")
+    sitl.start_sim("--steering", "car", "--start", f"0,0,{math.pi / 2}", duration_s=95.0)
+    sitl.wait_for(lambda: "event=ready" in sitl.daemon_text(), "daemon ready", proc=sitl.daemon)
+    _upload(sitl, square)
+    truth = sitl.wait_sim()
+    status, _ = sitl.stop_daemon()
+    assert status == 0
+    assert "event=steering_detected kind=car" in sitl.daemon_text()
+    for wx, wy in square:
+        assert closest_approach_m(truth, wx, wy) < 0.3, (wx, wy)
+    assert min(r.v for r in truth) > -0.01, "a forward start: no reversing"
+    end = truth[-1]
+    assert math.hypot(end.x, end.y) < 0.3
+    assert abs(end.v) < 0.01
