@@ -140,6 +140,7 @@ class PathConfig:
     skid_turn_radius_m: float | None = _opt(0.5, gt=0.0, le=100.0, unit="m")
     start_tau_s: float = _opt(0.5, ge=0.0, le=10.0, unit="s")  # the paper's start-up ramp
     arrival_tolerance_m: float = _opt(0.3, gt=0.0, le=10.0, unit="m")
+    reverse_start: bool = True  # a car with its first waypoint behind it backs up first
     max_lead_m: float = _opt(1.0, gt=0.0, le=100.0, unit="m")  # governor: reference waits
 
 

@@ -137,7 +137,8 @@ def build_control(config: Config, defer_builds: bool = False) -> ControlLoop:
     return ControlLoop(
         poses=PoseGate(params), safety=SafetyMonitor(params, awaited_text(config), engagement),
         reference=MissionReference(path_limits_of(config), path.max_lead_m,
-                                   defer_builds=defer_builds),
+                                   defer_builds=defer_builds,
+                                   reverse_start=path.reverse_start),
         tracker=tracker_of(config), limiter=CommandLimiter(rover_limits_of(config)),
         hold_after_s=hold.hold_after_s(1.0 / config.link.stream_rate_hz), hold_rule=hold,
         steering=None if config.limits.steering == "auto" else config.limits.steering,

@@ -17,6 +17,13 @@ pose it was built from, a takeover's within ``TAKEOVER_OFFSET_M`` (the rover
 drove on meanwhile, v times the build time, along the path's first leg: the
 reference starts at its projection); otherwise it is built again from the newest
 pose.
+
+A car (or a rover of unknown steering) whose first waypoint is more than 100 degrees
+off its heading backs up first, with ``reverse_start``: :meth:`MissionReference.begin`
+plans a :class:`~neurotrack.reverse_start.ReverseArc`, the ticks drive it (their
+steps say ``reverse``), and when it has ended the path from rest is built from where
+the rover stopped, rejoining the first leg at its nearest point (one corner, not the
+forward loop's swing out ahead of the rover).
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from dataclasses import dataclass
 from neurotrack.geometry import DesiredState, Pose
 from neurotrack.governor import ReferenceGovernor
 from neurotrack.path_transfer import PathTables
+from neurotrack.reverse_start import ReverseArc, plan_reverse_start
 from neurotrack.waypoints import PathLimits, WaypointOptions, WaypointPath
 
 _log = logging.getLogger(__name__)
@@ -41,6 +49,11 @@ SKID_START_TURN_RADIUS_M = 0.1  # a skid rover's start-up turn: nearly a turn in
 # RMS over the run, 1.0 m 0.34 m with 2 reversals and every waypoint within 0.04 m
 # (bench_ardupilot --mission square_east, 2026-12-24 23:59 UTC; docs/ARDUPILOT.md).
 CAR_START_TURN_RADIUS_M = 1.0
+# Backing up at the start (reverse_start): the arc's radius, a fifth wider than the
+# car's start turn so the corner onto the leg has room for its entry from rest; a
+# walking pace; the path's acceleration.
+REVERSE_RADIUS_M = 1.2 * CAR_START_TURN_RADIUS_M
+REVERSE_SPEED_MPS = 0.4
 START_OFFSET_M = 0.1  # a path built off the tick is used if the rover is this close to its start
 TAKEOVER_OFFSET_M = 2.0  # ... or this close for a takeover (moving on; the reference starts
 #                          at the rover's projection, not behind it)
@@ -63,6 +76,9 @@ class PathRequest:
         options: per point, what it asks beyond its position (holds, acceptance
             radii, leg speeds); the rover's start point asks nothing.
         labels: per point, its name in errors ("item 3", as ground stations count).
+        rejoin_point: ``points[1]`` is a point on a leg, standing in for mission
+            index ``first_wp`` (-1: for the rover's own start, before the first
+            waypoint); it asks for nothing.
     """
 
     generation: int
@@ -74,6 +90,7 @@ class PathRequest:
     first_wp: int
     options: tuple[WaypointOptions, ...] | None = None
     labels: tuple[str, ...] | None = None
+    rejoin_point: bool = False  # points[1] is a rejoin point (see MissionReference._submit)
 
     def build(self) -> WaypointPath:
         """Build the path (pure computation; raises ValueError for an undrivable one)."""
@@ -101,6 +118,7 @@ class ReferenceStep:
     cross_track_m: float
     done: bool
     accel_mps2: float = 0.0
+    reverse: bool = False  # backing up: ``desired`` is the virtual forward rover's
 
 
 class Install(enum.Enum):
@@ -118,6 +136,13 @@ class _ActivePath:
     mission: int  # which mission it was built for (see MissionReference._mission)
 
 
+@dataclass
+class _Reversing:
+    arc: ReverseArc
+    leg_start: tuple[float, float]  # where the leg it rejoins begins: the rover's start
+    t_s: float = 0.0  # time since it began [s]
+
+
 class MissionReference:
     """The reference step (see the module docstring).
 
@@ -125,13 +150,17 @@ class MissionReference:
         path_limits: how waypoints become a path.
         max_lead_m: the governor's lead limit [m].
         defer_builds: build paths off the tick (see above); False = at once.
+        reverse_start: a car whose first waypoint is behind it backs up first (above).
     """
 
     def __init__(self, path_limits: PathLimits, max_lead_m: float,
-                 defer_builds: bool = False) -> None:
+                 defer_builds: bool = False, reverse_start: bool = False) -> None:
         self.path_limits = path_limits
         self.max_lead_m = max_lead_m
         self.defer_builds = defer_builds
+        self.reverse_start = reverse_start
+        self._reversing: _Reversing | None = None
+        self._backed_up_from: tuple[float, float] | None = None  # its leg to rejoin, once
         self.waypoints: tuple[tuple[float, float], ...] = ()
         self.options: tuple[WaypointOptions, ...] | None = None  # one per waypoint
         self.seqs: tuple[int, ...] | None = None  # the mission seq of each waypoint
@@ -158,8 +187,19 @@ class MissionReference:
 
     @property
     def has_path(self) -> bool:
-        """A path is being driven (possibly the previous mission's, during a takeover)."""
-        return self._active is not None
+        """A path is being driven (possibly the previous mission's, during a takeover),
+        or the rover is backing up before one."""
+        return self._active is not None or self._reversing is not None
+
+    @property
+    def reversing(self) -> bool:
+        """The rover is backing up before its path from rest (``reverse_start``)."""
+        return self._reversing is not None
+
+    @property
+    def backing_arc(self) -> ReverseArc | None:
+        """The arc the rover is backing up along (None when it is not)."""
+        return None if self._reversing is None else self._reversing.arc
 
     @property
     def awaiting_path(self) -> bool:
@@ -178,8 +218,9 @@ class MissionReference:
         if active is None:
             return None
         gov = active.governor
-        # The path's points are the rover's start, then mission waypoints from first_wp.
-        return active.first_wp + min(gov.reached, len(gov.path.waypoint_s) - 1) - 1
+        # The path's points are the rover's start, then mission waypoints from first_wp
+        # (-1 for a rejoin point on the leg from the rover's own start: still waypoint 0).
+        return max(active.first_wp + min(gov.reached, len(gov.path.waypoint_s) - 1) - 1, 0)
 
     @property
     def reached_index(self) -> int | None:
@@ -225,6 +266,7 @@ class MissionReference:
         self.waypoints = tuple((float(x), float(y)) for x, y in waypoints_enu)
         self._start = min(max(start_index, 0), len(self.waypoints))
         self._rejoin = rejoin
+        self._reversing = self._backed_up_from = None
         has = self._start < len(self.waypoints)
         if not (has and keep_driving):
             self._active = None
@@ -237,16 +279,37 @@ class MissionReference:
         Returns the error if a path built at once was not drivable (else None).
         """
         current = self._current()
+        self._reversing = self._backed_up_from = None
         if resume and current is not None:
             current.governor.reset_from(pose)
             return None
         self._start = self._skip_reached(pose, self._first_ahead())
+        arc = self._reverse_arc(pose)
+        if arc is not None:
+            _log.info("event=reverse_start turn_deg=%.0f length_m=%.2f radius_m=%.2f: the "
+                      "first waypoint is behind a car; backing up, then rejoining its leg",
+                      math.degrees(abs(arc.curvature) * arc.length_m), arc.length_m,
+                      1.0 / abs(arc.curvature))
+            self._reversing = _Reversing(arc, (pose.x, pose.y))
+            self._rejoin = False  # it rejoins the leg from where it backed up from
+            self._active = None
+            self._awaited = None
+            return None
         points, first_wp = self._from_rest(pose)
         failure = self._submit(pose, 0.0, points, first_wp,
                                rejoin_point=len(points) > len(self.waypoints) - self._start)
         if self.defer_builds:
             self._active = None  # from rest: zero until the new path is installed
         return failure
+
+    def _reverse_arc(self, pose: Pose) -> ReverseArc | None:
+        """The arc to back up along from rest, if the rover should (see the module)."""
+        if not self.reverse_start or self.steering == "skid" or self._start >= len(
+                self.waypoints):
+            return None
+        speed = min(REVERSE_SPEED_MPS, self.path_limits.cruise_speed_mps)
+        return plan_reverse_start(pose, self.waypoints[self._start], REVERSE_RADIUS_M, speed,
+                                  self.path_limits.max_accel_mps2)
 
     def _skip_reached(self, pose: Pose, start: int) -> int:
         """The first waypoint to drive to from rest: ``start``, past any the rover already
@@ -299,18 +362,32 @@ class MissionReference:
         Meanwhile the previous mission's path, if any, is driven on. Returns the error
         if a path built at once was not drivable (else None).
         """
-        if self._current() is not None or self._awaited is not None:
+        if (self._current() is not None or self._awaited is not None
+                or self._reversing is not None):
             return None
         old, self._active = self._active, None
         speed = min(max(speed_mps, 0.0), self.path_limits.cruise_speed_mps)
-        failure = self._submit(pose, speed, self.waypoints[self._start:], self._start)
+        leg, self._backed_up_from = self._backed_up_from, None
+        if leg is not None and old is None:  # after backing up: from rest, onto the leg
+            ahead = self.waypoints[self._start:]
+            near = nearest_on_segment((pose.x, pose.y), leg, ahead[0])
+            tolerance = self.path_limits.arrival_tolerance_m
+            if (math.hypot(near[0] - pose.x, near[1] - pose.y) <= tolerance
+                    or math.hypot(near[0] - ahead[0][0], near[1] - ahead[0][1]) <= tolerance):
+                failure = self._submit(pose, 0.0, ahead, self._start)
+            else:
+                failure = self._submit(pose, 0.0, (near, *ahead), self._start - 1,
+                                       rejoin_point=True)
+        else:
+            failure = self._submit(pose, speed, self.waypoints[self._start:], self._start)
         if self.defer_builds:
             self._active = old  # keep driving the old path until the new one is ready
         return failure
 
     def drop_request(self) -> None:
-        """Not tracking any more: a path being built is not wanted."""
+        """Not tracking any more: a path being built is not wanted, nor backing up."""
         self._awaited = None
+        self._reversing = self._backed_up_from = None
 
     # ----------------------------------------------------------------- the tick
 
@@ -320,6 +397,8 @@ class MissionReference:
         Raises:
             ValueError: from the governor (a non-finite pose or dt).
         """
+        if self._reversing is not None:
+            return self._reverse_step(dt_s, pose)
         active = self._active
         if active is None:
             return None
@@ -333,6 +412,25 @@ class MissionReference:
         # (During a takeover the old mission's end is not this mission's.)
         return ReferenceStep(desired, cross, gov.done and active.mission == self._mission,
                              gov.accel_mps2)
+
+    def _reverse_step(self, dt_s: float, pose: Pose) -> ReferenceStep | None:
+        """Backing up: the arc's desired state this tick; None once it has ended (the
+        next tick's :meth:`take_over` files the path from rest)."""
+        reversing = self._reversing
+        assert reversing is not None
+        if not (math.isfinite(dt_s) and dt_s > 0.0 and pose.is_finite()):
+            raise ValueError(f"reference step needs dt > 0 and a finite pose, got {dt_s}, {pose}")
+        if reversing.t_s >= reversing.arc.duration_s:
+            self._reversing = None
+            self._backed_up_from = reversing.leg_start
+            _log.info("event=reverse_start_done x=%.2f y=%.2f", pose.x, pose.y)
+            return None
+        desired, accel = reversing.arc.desired_at(reversing.t_s)
+        reversing.t_s += dt_s
+        # Off the arc: the lateral distance from the virtual rover's desired point.
+        lateral = (-(pose.x - desired.x) * math.sin(desired.theta)
+                   + (pose.y - desired.y) * math.cos(desired.theta))
+        return ReferenceStep(desired, abs(lateral), False, accel, reverse=True)
 
     # ----------------------------------------------------------------- building
 
@@ -369,7 +467,8 @@ class MissionReference:
         if math.hypot(pose.x - start.x, pose.y - start.y) > limit_m:
             # Again from the newest pose, at the speed the rover has now.
             speed = min(max(speed_mps, 0.0), self.path_limits.cruise_speed_mps) if moving else 0.0
-            self._submit(pose, speed, request.points[1:], request.first_wp)
+            self._submit(pose, speed, request.points[1:], request.first_wp,
+                         rejoin_point=request.rejoin_point)
             return Install.REQUESTED_AGAIN
         self._use(request, result)
         if moving and self._active is not None:
@@ -420,7 +519,8 @@ class MissionReference:
                       else min(CAR_START_TURN_RADIUS_M, limits.corner_radius_m))
             limits = dataclasses.replace(limits, start_turn_radius_m=radius)
         request = PathRequest(self._generation, ((pose.x, pose.y), *points), limits,
-                              start_speed_mps, pose.theta, pose, first_wp, options, labels)
+                              start_speed_mps, pose.theta, pose, first_wp, options, labels,
+                              rejoin_point)
         self.path_builds += 1
         if self.defer_builds:
             self._awaited, self._claimed = request, False

@@ -404,10 +404,16 @@ class ControlLoop:
             step = self.reference.advance(dt, pose)
             if step is None:
                 return None, None, None
-            wanted = self.tracker.step(pose, step.desired, dt)
+            # Backing up (reverse_start): the tracker drives the virtual rover that
+            # faces the way it moves (heading + pi); its speed is the real one negated,
+            # its yaw rate the real one (neurotrack/reverse_start.py).
+            seen = Pose(pose.x, pose.y, wrap_angle(pose.theta + math.pi)) if step.reverse else pose
+            wanted = self.tracker.step(seen, step.desired, dt)
             if self.speed_lag_s > 0.0 and step.accel_mps2 < 0.0:  # a stop's lead
                 wanted = Command(wanted.v + self.speed_lag_s * step.accel_mps2, wanted.w)
-            wanted = _no_backing_up(wanted, pose, step.desired)
+            wanted = _no_backing_up(wanted, seen, step.desired)
+            if step.reverse:
+                wanted = Command(-wanted.v, wanted.w)
         except ValueError as exc:
             self._step_faults += 1
             _log.error("event=controller_fault error=%r", str(exc))

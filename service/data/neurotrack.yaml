@@ -135,6 +135,16 @@ path:
                                  # the waypoint (a 90° corner misses it by ~0.44 x radius)
   start_tau_s: 0.5               # start-up ramp time constant [s]; 0 = none
   arrival_tolerance_m: 0.3       # distance to the last waypoint that counts as arrived
+  reverse_start: true            # a car (or unknown steering) whose first waypoint is
+                                 # over 100° off its heading backs up along a 1.2 m arc
+                                 # at <= 0.4 m/s first, then rejoins the first leg
+                                 # (a three-point turn); false: it loops forward ahead
+                                 # of itself (docs/ARDUPILOT.md, "The start")
+  reverse_start: true            # a car (or unknown steering) whose first waypoint is
+                                 # over 100° off its heading backs up along a 1.2 m arc
+                                 # at <= 0.4 m/s first, then rejoins the first leg
+                                 # (a three-point turn); false: it loops forward ahead
+                                 # of itself (docs/ARDUPILOT.md, "The start")
   max_lead_m: 1.0                # the reference waits when it leads the rover by this
                                  # The reference brakes to stop within this lead, which
                                  # caps its speed at sqrt(1.6 max_accel (max_lead - 0.2)):
