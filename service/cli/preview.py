@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from neurotrack.geometry import Pose
+from neurotrack.reverse_start import ReverseArc
 from neurotrack.waypoints import WaypointPath
 
 from ..config import Config, load_config
@@ -59,6 +60,8 @@ class Preview:
         seqs: the mission seq of each waypoint on the path, in order.
         first: mission index of the first waypoint on the path (None: the mission's
             start); the ones before it the rover stands on (reached, not driven to).
+        backing: the arc a car backs up along first (``path.reverse_start``: its first
+            waypoint is behind it), or None; ``path`` then starts where it ends.
     """
 
     file: WaypointFile
@@ -67,12 +70,19 @@ class Preview:
     path: WaypointPath
     seqs: tuple[int, ...]
     first: int | None = None
+    backing: ReverseArc | None = None
 
     @property
     def waypoints_enu(self) -> tuple[tuple[float, float], ...]:
         """The waypoints driven, in order [m, ENU]."""
         first = self.mission.start_index if self.first is None else self.first
         return self.mission.waypoints_enu[first:]
+
+    @property
+    def first_point(self) -> int:
+        """Index of the first waypoint among the path's points: 1 after the rover's
+        start, 2 after a point where it rejoins a leg (after backing up)."""
+        return len(self.path.waypoint_s) - len(self.seqs)
 
     @property
     def reached_at_start(self) -> tuple[int, ...]:
@@ -112,7 +122,9 @@ def build_preview(file: WaypointFile, config: Config, start: Pose | None = None)
     pose = start if start is not None else Pose(0.0, 0.0, math.nan)
     if math.isnan(pose.theta):
         pose = _facing_first(mission, pose.x, pose.y)
-    reference = MissionReference(path_limits_of(config), config.path.max_lead_m)
+    reference = MissionReference(path_limits_of(config), config.path.max_lead_m,
+                                 reverse_start=config.path.reverse_start)
+    reference.steering = None if config.limits.steering == "auto" else config.limits.steering
     # As the daemon loads a mission (Daemon._load): its holds, acceptance radii and leg
     # speeds shape the path, and its seqs name the items in a path error.
     if not reference.set_mission(mission.waypoints_enu, mission.start_index, keep_driving=False,
@@ -120,13 +132,21 @@ def build_preview(file: WaypointFile, config: Config, start: Pose | None = None)
                                  seqs=mission.waypoint_seqs):
         raise PreviewError(f"{file.source}: no waypoint to drive")
     failure = reference.begin(pose, resume=False)
+    backing = reference.backing_arc
+    if backing is not None:  # as the ticks drive it: to its end, then the path from rest
+        end = backing.end_pose
+        while reference.advance(0.02, end) is not None:
+            pass
+        failure = reference.take_over(end, 0.0)
+        pose = end
     governor = reference.governor
     if failure is not None or governor is None:
         raise PreviewError(f"{file.source}: the daemon could not drive it: "
                            f"{file.in_file_terms(str(failure))}")
     first = reference.waypoint_index
     assert first is not None  # there is a path
-    return Preview(file, mission, pose, governor.path, mission.waypoint_seqs[first:], first)
+    return Preview(file, mission, pose, governor.path, mission.waypoint_seqs[first:], first,
+                   backing)
 
 
 def table(preview: Preview) -> str:
@@ -137,7 +157,8 @@ def table(preview: Preview) -> str:
     """
     path = preview.path
     start = preview.start
-    holds = path.waypoint_hold_s[1:]  # [0] is the rover's start
+    first = preview.first_point
+    holds = path.waypoint_hold_s[first:]  # [0] is the rover's start
     max_speed = max([path.limits.cruise_speed_mps, *(
         o.speed_mps for o in preview.mission.waypoint_options if o.speed_mps is not None)])
     lines = [
@@ -149,11 +170,16 @@ def table(preview: Preview) -> str:
         f"{'time [s]':>8}  {'hold [s]':>8}",
     ]
     reached = preview.reached_at_start
+    if preview.backing is not None:
+        arc = preview.backing
+        lines.insert(1, f"  (backs up {arc.length_m:.2f} m first, along a "
+                        f"{1.0 / abs(arc.curvature):.1f} m arc from ({arc.x0:.2f}, {arc.y0:.2f}),"
+                        " its first waypoint behind it: path.reverse_start)")
     if reached:
         lines.insert(1, f"  (item{'s' if len(reached) > 1 else ''} "
                         f"{', '.join(map(str, reached))} under the rover at the start: reached, "
                         "not driven to)")
-    passes = path.waypoint_s[1:]
+    passes = path.waypoint_s[first:]
     held = 0.0
     for seq, (x, y), s, hold in zip(preview.seqs, preview.waypoints_enu, passes, holds,
                                     strict=True):
@@ -202,6 +228,11 @@ def figure(preview: Preview) -> Any:
     for (wx, wy), label in _labels(preview).items():
         top.plot(wx, wy, "o", color="tab:red", ms=5)
         top.annotate(label, (wx, wy), textcoords="offset points", xytext=(5, 5))
+    if preview.backing is not None:
+        arc = preview.backing
+        back = [arc.point_at(arc.length_m * k / 40) for k in range(41)]
+        top.plot([p[0] for p in back], [p[1] for p in back], ":", color="tab:orange", lw=2.5,
+                 label="backing up first (path.reverse_start)")
     top.plot(preview.start.x, preview.start.y, ">", color="black", ms=9, label="rover start")
     top.set_aspect("equal", adjustable="datalim")
     top.autoscale_view()
@@ -211,8 +242,9 @@ def figure(preview: Preview) -> Any:
     top.legend(loc="best")
     top.grid(True, alpha=0.3)
     bottom.plot(s, v, color="tab:blue")
-    for seq, ws, hold in zip(preview.seqs, preview.path.waypoint_s[1:],
-                             preview.path.waypoint_hold_s[1:], strict=True):
+    first = preview.first_point
+    for seq, ws, hold in zip(preview.seqs, preview.path.waypoint_s[first:],
+                             preview.path.waypoint_hold_s[first:], strict=True):
         bottom.axvline(ws, color="tab:red", lw=0.8, ls=":")
         label = f"{seq}, hold {hold:g} s" if hold > 0.0 else str(seq)
         bottom.annotate(label, (ws, 0.0), textcoords="offset points", xytext=(3, 3))

@@ -132,22 +132,58 @@ def test_stock_config_flies_a_square_whose_first_leg_is_not_ahead(
     assert metrics.stop_distance_m <= PASS_M, _explain(flight)
 
 
-@pytest.mark.parametrize("model", MODELS)
+@pytest.fixture(scope="module", params=MODELS)
+def stock_square_south(request: pytest.FixtureRequest, ardupilot: ArduPilotDist,
+                       tmp_path_factory: pytest.TempPathFactory) -> Flight:
+    """The square whose first leg is behind the rover, stock config, once per model."""
+    model = str(request.param)
+    return _fly_stock(ardupilot, tmp_path_factory.mktemp(f"south-{model}"), model,
+                      SQUARE_SOUTH)
+
+
 def test_stock_config_flies_a_square_whose_first_leg_is_behind_it_back_on_the_leg(
-        ardupilot: ArduPilotDist, tmp_path: Path, model: str) -> None:
-    """The first leg south, the rover facing north: the start loops forward and rejoins
-    the leg (a car cannot turn on the spot), so away from the waypoints the rover is on
-    the legs (0.028 / 0.026 m RMS 4 m or more from them, 2026-12-25); the old start's
-    diagonal to the first waypoint kept it off the whole first leg. The loop itself
-    costs the car 0.62 m RMS over the run (AUTO's own loop: 0.82; docs/ARDUPILOT.md,
-    "The start")."""
-    flight = _fly_stock(ardupilot, tmp_path, model, SQUARE_SOUTH)
+        stock_square_south: Flight) -> None:
+    """The first leg south, the rover facing north. A car backs up along an arc first
+    (``path.reverse_start``; it cannot turn on the spot) and rejoins the leg; a skid
+    turns onto it. Away from the waypoints the rover is on the legs (0.029 / 0.026 m
+    RMS 4 m or more from them, 2026-12-25); the old start's diagonal to the first
+    waypoint kept it off the whole first leg, and the forward loop before the reverse
+    start cost the car 0.62 m RMS over the run (docs/ARDUPILOT.md, "The start")."""
+    flight = stock_square_south
     metrics = flight.metrics()
     assert flight.finished, _explain(flight)
     assert metrics is not None
     assert metrics.worst_waypoint_miss_m <= PASS_M, _explain(flight)
     assert metrics.stop_distance_m <= PASS_M, _explain(flight)
     assert metrics.cross_track_rms_away_m <= 0.06, _explain(flight)
+    engaged = flight.engage_s
+    assert engaged is not None
+    speeds = [v for v in flight.observer.speeds(flight.boot) if v.t_s >= engaged]
+    backing = [v.t_s for v in speeds if v.value < -0.1]
+    forward = [v.t_s for v in speeds if v.value > 0.1]
+    if flight.model == "rover":  # a car backs up, once, before it drives forwards
+        assert "event=reverse_start " in flight.daemon_log, _explain(flight)
+        assert backing, _explain(flight)
+        assert max(backing) < min(forward), _explain(flight)
+    else:
+        assert "event=reverse_start " not in flight.daemon_log, _explain(flight)
+
+
+def test_stock_config_cross_track_is_at_most_half_of_auto_s_with_the_first_leg_behind(
+        ardupilot: ArduPilotDist, tmp_path: Path, stock_square_south: Flight) -> None:
+    # 2026-12-25: car 0.251 m against AUTO's 0.821 (0.31; 0.75 with the forward loop),
+    # skid 0.053 against 0.154.
+    ours = stock_square_south
+    theirs = fly_auto(ardupilot, tmp_path / "auto", model=ours.model, speedup=SPEEDUP,
+                      mission=SQUARE_SOUTH, cruise_mps=STOCK_CRUISE_MPS)
+    ours_m, theirs_m = ours.metrics(), theirs.metrics()
+    assert theirs.finished, "ArduPilot's AUTO did not finish"
+    assert theirs_m is not None
+    assert ours.finished, _explain(ours)
+    assert ours_m is not None
+    assert ours_m.cross_track_rms_m <= 0.5 * theirs_m.cross_track_rms_m, (
+        f"neurotrack {ours_m.cross_track_rms_m:.3f} m vs AUTO "
+        f"{theirs_m.cross_track_rms_m:.3f} m\n{_explain(ours)}")
 
 
 @pytest.mark.parametrize("model", MODELS)

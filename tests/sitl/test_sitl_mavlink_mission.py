@@ -131,3 +131,34 @@ def test_stock_config_drives_a_car_whose_first_leg_is_not_ahead_forward_through_
     end = truth[-1]
     assert math.hypot(end.x, end.y) < 0.3
     assert abs(end.v) < 0.01
+
+
+def test_stock_config_backs_a_car_whose_first_leg_is_behind_it_round_onto_the_leg(
+        sitl: Sitl) -> None:
+    # The first leg straight behind a car (facing north, leg south): it backs up along
+    # an arc (a three-point turn), then rejoins the leg, instead of looping out ahead.
+    square = [(0.0, -15.0), (15.0, -15.0), (15.0, 0.0), (0.0, 0.0)]  # from home, as uploaded
+    sitl.start_daemon("--auto-engage")
+    sitl.start_sim("--steering", "car", "--start", f"0,0,{math.pi / 2}", duration_s=100.0)
+    sitl.wait_for(lambda: "event=ready" in sitl.daemon_text(), "daemon ready", proc=sitl.daemon)
+    _upload(sitl, square)
+    truth = sitl.wait_sim()
+    status, _ = sitl.stop_daemon()
+    assert status == 0
+    assert "event=reverse_start " in sitl.daemon_text()
+    for wx, wy in square:
+        assert closest_approach_m(truth, wx, wy) < 0.3, (wx, wy)
+    backing = [r for r in truth if r.v < -0.05]
+    assert backing, "it never backed up"
+    assert max(r.t for r in backing) < min(r.t for r in truth if r.v > 0.05)
+    # The start stays within about the arc's radius of the leg (the forward loop went
+    # out 2 m and more ahead of the rover, to the north).
+    start = [r for r in truth if r.y > -5.0 and r.t < 30.0]
+    assert max(abs(r.x) for r in start) < 1.4
+    assert max(r.y for r in start) < 0.3
+    # ... and it is back on the leg 3 m down it, not heading for the first waypoint
+    # along a diagonal from where it stopped backing.
+    on_leg = [r for r in truth if -9.0 < r.y < -3.0 and r.t < 40.0]  # before the swerve
+    assert max(abs(r.x) for r in on_leg) < 0.1
+    end = truth[-1]
+    assert math.hypot(end.x, end.y) < 0.3

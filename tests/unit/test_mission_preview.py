@@ -160,3 +160,19 @@ def test_plot_tells_mission_files_from_logs(tmp_path: Path, name: str, text: str
 def test_plot_looks_only_at_file_arguments_not_at_option_values() -> None:
     args = ["a.waypoints", "-o", "out.png", "--config", "neurotrack.yaml", "--start", "1,2"]
     assert _positionals(args) == ["a.waypoints"]
+
+
+def test_the_preview_of_a_car_facing_away_shows_it_backing_up_then_its_path() -> None:
+    # square_local.yaml's first leg is east; facing west, a car backs up first
+    # (path.reverse_start) and the table still lists every item at its own pass.
+    file = read_mission_file(EXAMPLES / "square_local.yaml")
+    preview = build_preview(file, CONFIG, Pose(0.0, 0.0, math.pi))
+    assert preview.backing is not None
+    assert (preview.backing.x0, preview.backing.y0) == (0.0, 0.0)
+    assert preview.start == preview.backing.end_pose
+    text = table(preview)
+    assert "backs up 1.88 m first, along a 1.2 m arc from (0.00, 0.00)" in text
+    assert len([line for line in text.splitlines() if line.startswith("  ") and
+                line.split()[0].isdigit()]) == len(preview.seqs)
+    off = load_config(None, {"path.reverse_start": False})
+    assert build_preview(file, off, Pose(0.0, 0.0, math.pi)).backing is None
