@@ -143,7 +143,7 @@ def build_preview(file: WaypointFile, config: Config, start: Pose | None = None)
     if failure is not None or governor is None:
         raise PreviewError(f"{file.source}: the daemon could not drive it: "
                            f"{file.in_file_terms(str(failure))}")
-    first = reference.waypoint_index
+    first = reference.start_index if backing is not None else reference.waypoint_index
     assert first is not None  # there is a path
     return Preview(file, mission, pose, governor.path, mission.waypoint_seqs[first:], first,
                    backing)

@@ -197,6 +197,12 @@ class MissionReference:
         return self._reversing is not None
 
     @property
+    def start_index(self) -> int:
+        """Mission index of the first waypoint the latest path from rest drives to (past
+        any the rover stood on; a rejoin point before it stands in for the one before)."""
+        return self._start
+
+    @property
     def backing_arc(self) -> ReverseArc | None:
         """The arc the rover is backing up along (None when it is not)."""
         return None if self._reversing is None else self._reversing.arc
