@@ -212,6 +212,7 @@ class ControlLoop:
         reference.steering = steering
         self.pose_rate = PoseRate()  # of the accepted poses
         self._step_faults = 0  # reference or tracker raised
+        self._backing_up = False  # this tick's step was a reverse start's
 
     # ----------------------------------------------------------------- the surface
 
@@ -361,12 +362,16 @@ class ControlLoop:
         self.safety.update(now, stamp, self.poses.rejection, self.limiter.at_rest)  # decision
         changes = self._follow(sample, now)
         ref = cross = wanted = None
+        self._backing_up = False
         if self.safety.state is State.TRACKING and sample is not None:
             ref, wanted, cross = self._track(sample, now, dt)            # reference, tracker
         command = self.limiter.limit(self.safety.state, wanted, dt)            # limits
         changes += self._follow(sample, now)
         pose = None if sample is None else sample.pose
-        error = None if ref is None or pose is None else tracking_error(pose, ref)
+        # The error the tracker saw: backing up, that of the rover turned round.
+        seen = (pose if pose is None or not self._backing_up
+                else Pose(pose.x, pose.y, wrap_angle(pose.theta + math.pi)))
+        error = None if ref is None or seen is None else tracking_error(seen, ref)
         return TickRecord(now, self.safety.state.name.lower(), pose,
                           None if stamp is None else now - stamp, ref, error, cross, command,
                           timing.jitter_s, self.reference.waypoint_index,
@@ -407,6 +412,7 @@ class ControlLoop:
             # Backing up (reverse_start): the tracker drives the virtual rover that
             # faces the way it moves (heading + pi); its speed is the real one negated,
             # its yaw rate the real one (neurotrack/reverse_start.py).
+            self._backing_up = step.reverse
             seen = Pose(pose.x, pose.y, wrap_angle(pose.theta + math.pi)) if step.reverse else pose
             wanted = self.tracker.step(seen, step.desired, dt)
             if self.speed_lag_s > 0.0 and step.accel_mps2 < 0.0:  # a stop's lead

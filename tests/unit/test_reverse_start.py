@@ -208,3 +208,27 @@ def test_the_tracker_backs_a_car_along_the_arc_on_the_virtual_rover() -> None:
     assert abs(wrap_angle(end.theta - arc.end_pose.theta)) < math.radians(10.0)
     assert worst < 0.1
     assert abs(end.v) < REVERSE_SPEED_MPS
+
+
+def test_the_control_loop_sends_reverse_and_logs_the_turned_round_rover_s_errors() -> None:
+    from neurotrack.service.control.scheduler import TickTiming
+    from neurotrack.service.daemon import build_control
+    from neurotrack.service.transports.base import PoseSample, VehicleStatus
+
+    loop = build_control(load_config(None, {"limits.steering": "car"}))
+    loop.set_mission(SOUTH_LEG, 0, None, None)
+    loop.on_vehicle(VehicleStatus(guided=False, armed=True, mode_name="MANUAL", stamp_s=0.0))
+    loop.on_vehicle(VehicleStatus(guided=True, armed=True, mode_name="GUIDED", stamp_s=0.0))
+    records = []
+    for k in range(60):  # 1.2 s at 50 Hz, the rover standing where it started
+        loop.on_pose(PoseSample(NORTH, stamp_s=0.02 * k))
+        records.append(loop.tick(TickTiming(index=k, deadline_s=0.02 * k, now_s=0.02 * k,
+                                            jitter_s=0.0, missed=0, dt_s=0.02)))
+    assert loop.reference.reversing
+    commands = [r.command.v for r in records if r.state == "tracking"]
+    assert min(commands) < -0.05  # backing up
+    assert max(commands) <= 0.0  # never forwards
+    errors = [r.error for r in records if r.error is not None]
+    assert errors
+    # The virtual rover's (the arc turns away from the standing rover), not ~pi.
+    assert max(abs(e.e_theta) for e in errors) < 0.5
