@@ -60,6 +60,11 @@ class PathLimits:
             None = ``turn_radius_m`` whatever the vehicle. The path uses
             ``turn_radius_m``; :meth:`for_steering` puts this one in its place for a
             skid (a car needs the wider corner, a skid's strays less from the legs).
+        pass_through_max_speed_mps: corners pass through their waypoints (with a
+            swerve rate > 0) only on a path whose top leg speed is at most this; on a
+            faster one they are rounded inside [m/s]. None = at any speed;
+            :meth:`for_steering` makes it None for a skid (its tight corners pass
+            through at any speed; rounded at 2 m/s, ArduPilot's SITL skid weaved).
     """
 
     cruise_speed_mps: float = 1.0
@@ -72,6 +77,7 @@ class PathLimits:
     swerve_yaw_rate_rad_s: float = 0.0
     start_turn_radius_m: float | None = None
     skid_turn_radius_m: float | None = None
+    pass_through_max_speed_mps: float | None = None
 
     def __post_init__(self) -> None:
         _positive("cruise_speed_mps", self.cruise_speed_mps)
@@ -87,13 +93,17 @@ class PathLimits:
             _positive("start_turn_radius_m", self.start_turn_radius_m)
         if self.skid_turn_radius_m is not None:
             _positive("skid_turn_radius_m", self.skid_turn_radius_m)
+        if self.pass_through_max_speed_mps is not None:
+            _positive("pass_through_max_speed_mps", self.pass_through_max_speed_mps)
 
     def for_steering(self, kind: str | None) -> PathLimits:
         """These limits for a vehicle of steering ``kind`` ("car", "skid"; None =
-        unknown, planned as a car): a skid's corners get ``skid_turn_radius_m``."""
-        if kind != "skid" or self.skid_turn_radius_m is None:
+        unknown, planned as a car): a skid's corners get ``skid_turn_radius_m`` and
+        pass through their waypoints at any speed."""
+        if kind != "skid":
             return self
-        return dataclasses.replace(self, turn_radius_m=self.skid_turn_radius_m)
+        radius = self.turn_radius_m if self.skid_turn_radius_m is None else self.skid_turn_radius_m
+        return dataclasses.replace(self, turn_radius_m=radius, pass_through_max_speed_mps=None)
 
     @property
     def min_turn_radius_m(self) -> float:

@@ -218,7 +218,8 @@ def _pass_through(shape: _Shape, limits: PathLimits, top_speed_mps: float
     ask for them; returns the shape and the fillet radius (one, or one per vertex)."""
     radius = limits.corner_radius_m
     rate = limits.swerve_yaw_rate_rad_s
-    if rate == 0.0:
+    fastest = limits.pass_through_max_speed_mps
+    if rate == 0.0 or (fastest is not None and top_speed_mps > fastest):
         return shape, radius
     stops = set(shape.stops)
     candidates = [p for p in shape.position if p not in stops]

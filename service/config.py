@@ -138,6 +138,9 @@ class PathConfig:
     swerve_yaw_rate_rad_s: float = _opt(0.04, ge=0.0, le=1.0, unit="rad/s")
     # A skid vehicle's corner radius (limits.steering, or as detected); None: turn_radius_m
     skid_turn_radius_m: float | None = _opt(0.5, gt=0.0, le=100.0, unit="m")
+    # A car's corners pass through their waypoints on paths up to this speed; faster, they
+    # are rounded inside (a skid's always pass through); None: at any speed
+    pass_through_max_speed_mps: float | None = _opt(1.8, gt=0.0, le=20.0, unit="m/s")
     start_tau_s: float = _opt(0.5, ge=0.0, le=10.0, unit="s")  # the paper's start-up ramp
     arrival_tolerance_m: float = _opt(0.3, gt=0.0, le=10.0, unit="m")
     reverse_start: bool = True  # a car with its first waypoint behind it backs up first

@@ -27,7 +27,8 @@ def path_limits_of(config: Config) -> PathLimits:
         max_yaw_rate_rad_s=path.max_yaw_rate_rad_s, turn_radius_m=path.turn_radius_m,
         start_tau_s=path.start_tau_s, arrival_tolerance_m=path.arrival_tolerance_m,
         swerve_yaw_rate_rad_s=path.swerve_yaw_rate_rad_s,
-        skid_turn_radius_m=path.skid_turn_radius_m)
+        skid_turn_radius_m=path.skid_turn_radius_m,
+        pass_through_max_speed_mps=path.pass_through_max_speed_mps)
 
 
 def rover_limits_of(config: Config) -> RoverLimits:

@@ -163,7 +163,7 @@ def test_a_skid_s_corners_get_its_own_radius_and_anything_else_the_turn_radius(
     limits = PathLimits(**{**_fields(STOCK), "turn_radius_m": 1.3, "skid_turn_radius_m": 0.8})
     assert limits.for_steering(steering).corner_radius_m == radius_m
     plain = PathLimits(**{**_fields(STOCK), "turn_radius_m": 1.3})
-    assert plain.for_steering(steering) is plain  # no skid radius: the same limits
+    assert plain.for_steering(steering).corner_radius_m == 1.3  # no skid radius: the same
 
 
 @pytest.mark.parametrize(("steering", "radius_m"), [(None, 1.3), ("skid", 0.8)])
@@ -183,3 +183,28 @@ def test_the_daemon_builds_a_skid_s_corners_with_the_skid_radius(
     trace = _trace(gov.path, step_m=0.02)
     assert float(np.max(np.abs(trace["k"]))) == pytest.approx(1.0 / radius_m, rel=1e-3)
     assert max(_closest(trace, p) for p in SQUARE[1:]) <= 0.05
+
+
+@pytest.mark.parametrize(("steering", "cruise_mps", "passes"), [
+    (None, 0.8, True), ("car", 1.8, True), ("car", 2.0, False), (None, 2.0, False),
+    ("skid", 2.0, True)])
+def test_a_car_s_corners_pass_through_up_to_the_speed_set_and_are_rounded_above_it(
+        steering: str | None, cruise_mps: float, passes: bool) -> None:
+    # path.pass_through_max_speed_mps (stock 1.8): at 2.0 m/s ArduPilot's SITL car
+    # rounding its corners was 0.079 m RMS from the legs against AUTO's 0.169 (worst miss
+    # 0.62 m against 0.69), passing through them 0.186 m. A skid's pass through always.
+    limits = PathLimits(**{**_fields(STOCK), "cruise_speed_mps": cruise_mps,
+                           "pass_through_max_speed_mps": 1.8}).for_steering(steering)
+    square = [(0.0, 0.0), (20.0, 0.0), (20.0, 20.0), (0.0, 20.0)]
+    path = WaypointPath.build(square, limits, 0.0, 0.0)
+    corner = path.geometry_at_s(path.waypoint_s[1])
+    miss = math.hypot(corner[0] - 20.0, corner[1] - 0.0)
+    if passes:
+        assert miss < 0.05
+    else:
+        assert miss == pytest.approx(0.44 * limits.corner_radius_m, rel=0.1)
+
+
+def test_a_bad_pass_through_speed_is_refused_by_name() -> None:
+    with pytest.raises(ValueError, match="pass_through_max_speed_mps"):
+        PathLimits(pass_through_max_speed_mps=0.0)
