@@ -58,6 +58,21 @@ def _fly_stock(ardupilot: ArduPilotDist, workdir: Path, model: str, mission: Mis
     return fly_daemon_undisturbed(ardupilot, workdir, model=model, speedup=SPEEDUP,
                                   mission=mission, cruise_mps=STOCK_CRUISE_MPS)
 
+def _assert_half_of_auto_s_cross_track(ardupilot: ArduPilotDist, tmp_path: Path, ours: Flight,
+                                       mission: Mission) -> None:
+    """AUTO flies ``mission`` on ``ours``'s model; our cross-track must be at most half."""
+    theirs = fly_auto(ardupilot, tmp_path / "auto", model=ours.model, speedup=SPEEDUP,
+                      mission=mission, cruise_mps=STOCK_CRUISE_MPS)
+    ours_m, theirs_m = ours.metrics(), theirs.metrics()
+    assert theirs.finished, "ArduPilot's AUTO did not finish"
+    assert theirs_m is not None
+    assert ours.finished, _explain(ours)
+    assert ours_m is not None
+    assert ours_m.cross_track_rms_m <= 0.5 * theirs_m.cross_track_rms_m, (
+        f"neurotrack {ours_m.cross_track_rms_m:.3f} m vs AUTO "
+        f"{theirs_m.cross_track_rms_m:.3f} m\n{_explain(ours)}")
+
+
 
 @pytest.fixture(scope="module", params=MODELS)
 def stock_square(request: pytest.FixtureRequest, ardupilot: ArduPilotDist,
@@ -173,17 +188,7 @@ def test_stock_config_cross_track_is_at_most_half_of_auto_s_with_the_first_leg_b
         ardupilot: ArduPilotDist, tmp_path: Path, stock_square_south: Flight) -> None:
     # 2026-12-25: car 0.251 m against AUTO's 0.821 (0.31; 0.75 with the forward loop),
     # skid 0.053 against 0.154.
-    ours = stock_square_south
-    theirs = fly_auto(ardupilot, tmp_path / "auto", model=ours.model, speedup=SPEEDUP,
-                      mission=SQUARE_SOUTH, cruise_mps=STOCK_CRUISE_MPS)
-    ours_m, theirs_m = ours.metrics(), theirs.metrics()
-    assert theirs.finished, "ArduPilot's AUTO did not finish"
-    assert theirs_m is not None
-    assert ours.finished, _explain(ours)
-    assert ours_m is not None
-    assert ours_m.cross_track_rms_m <= 0.5 * theirs_m.cross_track_rms_m, (
-        f"neurotrack {ours_m.cross_track_rms_m:.3f} m vs AUTO "
-        f"{theirs_m.cross_track_rms_m:.3f} m\n{_explain(ours)}")
+    _assert_half_of_auto_s_cross_track(ardupilot, tmp_path, stock_square_south, SQUARE_SOUTH)
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -219,29 +224,9 @@ def test_a_lat_lon_waypoint_300_m_away_is_reached_where_ardupilots_frame_puts_it
 # fixture instance, per model), so only AUTO flies.
 def test_stock_config_cross_track_on_the_square_is_at_most_half_of_auto_s(
         ardupilot: ArduPilotDist, tmp_path: Path, stock_square: Flight) -> None:
-    ours = stock_square
-    theirs = fly_auto(ardupilot, tmp_path / "auto", model=ours.model, speedup=SPEEDUP,
-                      mission=SQUARE, cruise_mps=STOCK_CRUISE_MPS)
-    ours_m, theirs_m = ours.metrics(), theirs.metrics()
-    assert theirs.finished, "ArduPilot's AUTO did not finish"
-    assert theirs_m is not None
-    assert ours.finished, _explain(ours)
-    assert ours_m is not None
-    assert ours_m.cross_track_rms_m <= 0.5 * theirs_m.cross_track_rms_m, (
-        f"neurotrack {ours_m.cross_track_rms_m:.3f} m vs AUTO "
-        f"{theirs_m.cross_track_rms_m:.3f} m\n{_explain(ours)}")
+    _assert_half_of_auto_s_cross_track(ardupilot, tmp_path, stock_square, SQUARE)
 
 
 def test_stock_config_cross_track_is_at_most_half_of_auto_s_with_the_first_leg_not_ahead(
         ardupilot: ArduPilotDist, tmp_path: Path, stock_square_east: Flight) -> None:
-    ours = stock_square_east
-    theirs = fly_auto(ardupilot, tmp_path / "auto", model=ours.model, speedup=SPEEDUP,
-                      mission=SQUARE_EAST, cruise_mps=STOCK_CRUISE_MPS)
-    ours_m, theirs_m = ours.metrics(), theirs.metrics()
-    assert theirs.finished, "ArduPilot's AUTO did not finish"
-    assert theirs_m is not None
-    assert ours.finished, _explain(ours)
-    assert ours_m is not None
-    assert ours_m.cross_track_rms_m <= 0.5 * theirs_m.cross_track_rms_m, (
-        f"neurotrack {ours_m.cross_track_rms_m:.3f} m vs AUTO "
-        f"{theirs_m.cross_track_rms_m:.3f} m\n{_explain(ours)}")
+    _assert_half_of_auto_s_cross_track(ardupilot, tmp_path, stock_square_east, SQUARE_EAST)

@@ -38,6 +38,23 @@ def _upload(sitl: Sitl, points: list[tuple[float, float]]) -> None:
     assert outcome.ok, outcome.reason
 
 
+def _drive(sitl: Sitl, points: list[tuple[float, float]], *, duration_s: float,
+           tolerance_m: float, config: str | None = None,
+           sim_args: tuple[str, ...] = ()) -> list[TruthRow]:
+    """The daemon (--auto-engage) drives ``points`` uploaded over its GCS link on our
+    simulator; every waypoint passed within ``tolerance_m``, the daemon exits 0."""
+    sitl.start_daemon("--auto-engage", config=config)
+    sitl.start_sim(*sim_args, duration_s=duration_s)
+    sitl.wait_for(lambda: "event=ready" in sitl.daemon_text(), "daemon ready", proc=sitl.daemon)
+    _upload(sitl, points)
+    truth = sitl.wait_sim()
+    status, _ = sitl.stop_daemon()
+    assert status == 0
+    for wx, wy in points:
+        assert closest_approach_m(truth, wx, wy) < tolerance_m, (wx, wy)
+    return truth
+
+
 def _commands_within_limits(truth: list[TruthRow]) -> None:
     limits = load_config().limits
     assert max(abs(r.v_cmd) for r in truth) <= limits.max_speed_mps + 1e-9
@@ -47,15 +64,8 @@ def _commands_within_limits(truth: list[TruthRow]) -> None:
 
 def test_an_uploaded_four_waypoint_mission_is_driven_to_the_end_within_half_a_metre(
         sitl: Sitl) -> None:
-    sitl.start_daemon("--auto-engage", config=SMALL_MISSION_CONFIG)
-    sitl.start_sim(duration_s=45.0)
-    sitl.wait_for(lambda: "event=ready" in sitl.daemon_text(), "daemon ready", proc=sitl.daemon)
-    _upload(sitl, MISSION)
-    truth = sitl.wait_sim()
-    status, _ = sitl.stop_daemon()
-    assert status == 0
-    for wx, wy in MISSION:
-        assert closest_approach_m(truth, wx, wy) < WAYPOINT_TOLERANCE_M, (wx, wy)
+    truth = _drive(sitl, MISSION, duration_s=45.0, tolerance_m=WAYPOINT_TOLERANCE_M,
+                   config=SMALL_MISSION_CONFIG)
     _commands_within_limits(truth)
     moving = [r for r in truth if abs(r.v) > 0.05]
     assert moving, "the rover never moved"
@@ -109,6 +119,13 @@ def test_sigterm_streams_zero_setpoints_to_the_rover_and_exits_0_within_1_s(
     assert "event=stopped zero_setpoints=" in sitl.daemon_text()
 
 
+def _drive_a_car_facing_north(sitl: Sitl, square: list[tuple[float, float]],
+                              duration_s: float) -> list[TruthRow]:
+    """``square`` on our simulator's car, which starts at the origin facing north."""
+    return _drive(sitl, square, duration_s=duration_s, tolerance_m=0.3,
+                  sim_args=("--steering", "car", "--start", f"0,0,{math.pi / 2}"))
+
+
 def test_stock_config_drives_a_car_whose_first_leg_is_not_ahead_forward_through_every_waypoint(
         sitl: Sitl) -> None:
     # Issue 8's deadlock, on our simulator: a car (it cannot turn in place, and a zero
@@ -117,16 +134,8 @@ def test_stock_config_drives_a_car_whose_first_leg_is_not_ahead_forward_through_
     # Legs of 15 m: the stock car corner passes through its waypoint on a leg of about
     # 10 m or more after the S (tests/small_missions.py).
     square = [(15.0, 0.0), (15.0, 15.0), (0.0, 15.0), (0.0, 0.0)]
-    sitl.start_daemon("--auto-engage")
-    sitl.start_sim("--steering", "car", "--start", f"0,0,{math.pi / 2}", duration_s=95.0)
-    sitl.wait_for(lambda: "event=ready" in sitl.daemon_text(), "daemon ready", proc=sitl.daemon)
-    _upload(sitl, square)
-    truth = sitl.wait_sim()
-    status, _ = sitl.stop_daemon()
-    assert status == 0
+    truth = _drive_a_car_facing_north(sitl, square, duration_s=95.0)
     assert "event=steering_detected kind=car" in sitl.daemon_text()
-    for wx, wy in square:
-        assert closest_approach_m(truth, wx, wy) < 0.3, (wx, wy)
     assert min(r.v for r in truth) > -0.01, "a forward start: no reversing"
     end = truth[-1]
     assert math.hypot(end.x, end.y) < 0.3
@@ -138,16 +147,8 @@ def test_stock_config_backs_a_car_whose_first_leg_is_behind_it_round_onto_the_le
     # The first leg straight behind a car (facing north, leg south): it backs up along
     # an arc (a three-point turn), then rejoins the leg, instead of looping out ahead.
     square = [(0.0, -15.0), (15.0, -15.0), (15.0, 0.0), (0.0, 0.0)]  # from home, as uploaded
-    sitl.start_daemon("--auto-engage")
-    sitl.start_sim("--steering", "car", "--start", f"0,0,{math.pi / 2}", duration_s=100.0)
-    sitl.wait_for(lambda: "event=ready" in sitl.daemon_text(), "daemon ready", proc=sitl.daemon)
-    _upload(sitl, square)
-    truth = sitl.wait_sim()
-    status, _ = sitl.stop_daemon()
-    assert status == 0
+    truth = _drive_a_car_facing_north(sitl, square, duration_s=100.0)
     assert "event=reverse_start " in sitl.daemon_text()
-    for wx, wy in square:
-        assert closest_approach_m(truth, wx, wy) < 0.3, (wx, wy)
     backing = [r for r in truth if r.v < -0.05]
     assert backing, "it never backed up"
     assert max(r.t for r in backing) < min(r.t for r in truth if r.v > 0.05)

@@ -237,12 +237,18 @@ def test_any_batching_of_physics_steps_gives_the_same_trajectory(
 LAGGED = RoverParams(lag_k=10.0, limits=RoverLimits(2.0, 2.0, 2.0, 6.0))
 
 
-def test_a_car_cannot_turn_in_place_and_a_skid_can() -> None:
+def _car_and_skid(cmd: Command, until_s: float) -> tuple[Plant, Plant]:
+    """A car and a skid plant, each given ``cmd`` from rest until ``until_s``."""
     car = _plant(rover=LAGGED, steering=Steering("car"))
     skid = _plant(rover=LAGGED, steering=Steering("skid"))
     for plant in (car, skid):
-        plant.command(Command(0.0, 0.5), 0.0)
-        plant.advance_to(4.0)
+        plant.command(cmd, 0.0)
+        plant.advance_to(until_s)
+    return car, skid
+
+
+def test_a_car_cannot_turn_in_place_and_a_skid_can() -> None:
+    car, skid = _car_and_skid(Command(0.0, 0.5), 4.0)
     assert car.state.theta == 0.0
     assert skid.state.theta == pytest.approx(2.0, abs=0.06)  # 0.5 rad/s, less the lag
 
@@ -260,11 +266,8 @@ def test_a_car_turns_no_tighter_than_its_turning_radius(radius_m: float) -> None
 def test_a_car_under_the_stop_speed_with_a_zero_target_coasts_on() -> None:
     # ArduPilot cuts the throttle (ATC_STOP_SPEED 0.1 m/s); the SITL car rolled from
     # 0.074 m/s to standstill in ~2.7 s. The plant: the speed decays with tau = 1 s.
-    car = _plant(rover=LAGGED, steering=Steering("car"))
-    skid = _plant(rover=LAGGED, steering=Steering("skid"))
+    car, skid = _car_and_skid(Command(0.08, 0.0), 3.0)
     for plant in (car, skid):
-        plant.command(Command(0.08, 0.0), 0.0)
-        plant.advance_to(3.0)
         plant.command(Command(0.0, 0.0), 3.0)
     x0 = car.state.x
     car.advance_to(4.0)
