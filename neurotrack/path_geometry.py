@@ -139,6 +139,9 @@ def clean_points(points_xy: Points) -> tuple[FloatArray, list[int]]:
 #: leg with the short entry of a turn from rest (60 deg: 2.8 times the squared distance
 #: over time on a 90-degree start; 30 deg: 1.5x the yaw acceleration).
 _REJOIN_BACK_RAD = math.radians(45.0)
+#: A start further than this off its first leg has the leg behind it: the forward
+#: start loops round (``_start_behind``), a car backs up first (``neurotrack.reverse_start``).
+START_BEHIND_RAD = math.radians(100.0)
 #: A plain start whose corner ends this near the first leg's line needs no S: on
 #: ArduPilot's skid (0.1 m start turn) the S's turn back was a yaw-rate reversal for
 #: 0.01 m less cross-track RMS on the square started 90 deg off.
@@ -183,7 +186,7 @@ def start_vertices(
     if abs(deflection) < _COLLINEAR_RAD:
         return vertices, 0, False
     ahead = np.array([math.cos(heading_rad), math.sin(heading_rad)])
-    if abs(deflection) > math.radians(100.0):
+    if abs(deflection) > START_BEHIND_RAD:
         return _start_behind(vertices, ahead, heading_rad, deflection, radius_m, rejoin)
     entry = radius_m * corner_tangents(deflection, REST_ENTRY_SHARE)[0]
     if rejoin and entry * math.sin(abs(deflection)) > PLAIN_START_OFFSET_M:

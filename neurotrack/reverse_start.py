@@ -26,10 +26,11 @@ import math
 from dataclasses import dataclass
 
 from neurotrack.geometry import DesiredState, Pose, wrap_angle
+from neurotrack.path_geometry import START_BEHIND_RAD
 
-#: A start this far off the first leg or more backs up first [rad] (the loop start's
-#: threshold, ``neurotrack.path_geometry``).
-REVERSE_ABOVE_RAD = math.radians(100.0)
+#: A start this far off the first leg or more backs up first [rad]: where the forward
+#: start would loop round (``neurotrack.path_geometry``).
+REVERSE_ABOVE_RAD = START_BEHIND_RAD
 
 
 @dataclass(frozen=True, slots=True)

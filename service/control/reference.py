@@ -353,12 +353,20 @@ class MissionReference:
         rejoin, self._rejoin = self._rejoin, False
         if not rejoin or not ahead or self._start == 0:
             return ahead, self._start
-        near = nearest_on_segment((pose.x, pose.y), self.waypoints[self._start - 1], ahead[0])
+        return self._onto_leg(pose, self.waypoints[self._start - 1])
+
+    def _onto_leg(self, pose: Pose, leg_start: tuple[float, float]
+                  ) -> tuple[tuple[tuple[float, float], ...], int]:
+        """The waypoints still ahead, after the nearest point of the leg from
+        ``leg_start`` to the first of them, unless the rover is on that leg already or
+        past its end; and the path's first_wp (the rejoin point stands in for the leg's
+        first waypoint, index start - 1: -1 for a leg from the rover's own start)."""
+        ahead = self.waypoints[self._start:]
+        near = nearest_on_segment((pose.x, pose.y), leg_start, ahead[0])
         tolerance = self.path_limits.arrival_tolerance_m
         if (math.hypot(near[0] - pose.x, near[1] - pose.y) <= tolerance
                 or math.hypot(near[0] - ahead[0][0], near[1] - ahead[0][1]) <= tolerance):
             return ahead, self._start
-        # The rejoin point stands in for the leg's first waypoint (index start - 1).
         return (near, *ahead), self._start - 1
 
     def take_over(self, pose: Pose, speed_mps: float) -> ValueError | None:
@@ -375,15 +383,9 @@ class MissionReference:
         speed = min(max(speed_mps, 0.0), self.path_limits.cruise_speed_mps)
         leg, self._backed_up_from = self._backed_up_from, None
         if leg is not None and old is None:  # after backing up: from rest, onto the leg
-            ahead = self.waypoints[self._start:]
-            near = nearest_on_segment((pose.x, pose.y), leg, ahead[0])
-            tolerance = self.path_limits.arrival_tolerance_m
-            if (math.hypot(near[0] - pose.x, near[1] - pose.y) <= tolerance
-                    or math.hypot(near[0] - ahead[0][0], near[1] - ahead[0][1]) <= tolerance):
-                failure = self._submit(pose, 0.0, ahead, self._start)
-            else:
-                failure = self._submit(pose, 0.0, (near, *ahead), self._start - 1,
-                                       rejoin_point=True)
+            points, first_wp = self._onto_leg(pose, leg)
+            failure = self._submit(pose, 0.0, points, first_wp,
+                                   rejoin_point=first_wp < self._start)
         else:
             failure = self._submit(pose, speed, self.waypoints[self._start:], self._start)
         if self.defer_builds:

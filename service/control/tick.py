@@ -148,6 +148,11 @@ class ControlSurface(Protocol):
 _Tracked = tuple[DesiredState | None, Command | None, float | None]
 
 
+def _turned_round(pose: Pose) -> Pose:
+    """The rover facing the other way: the virtual rover that drives a reverse forwards."""
+    return Pose(pose.x, pose.y, wrap_angle(pose.theta + math.pi))
+
+
 def _no_backing_up(wanted: Command, pose: Pose, desired: DesiredState) -> Command:
     """The tracker's command, but never reverse while the rover faces along the path
     (a non-finite one is left to the limiter, which counts it).
@@ -369,8 +374,7 @@ class ControlLoop:
         changes += self._follow(sample, now)
         pose = None if sample is None else sample.pose
         # The error the tracker saw: backing up, that of the rover turned round.
-        seen = (pose if pose is None or not self._backing_up
-                else Pose(pose.x, pose.y, wrap_angle(pose.theta + math.pi)))
+        seen = _turned_round(pose) if pose is not None and self._backing_up else pose
         error = None if ref is None or seen is None else tracking_error(seen, ref)
         return TickRecord(now, self.safety.state.name.lower(), pose,
                           None if stamp is None else now - stamp, ref, error, cross, command,
@@ -413,7 +417,7 @@ class ControlLoop:
             # faces the way it moves (heading + pi); its speed is the real one negated,
             # its yaw rate the real one (neurotrack/reverse_start.py).
             self._backing_up = step.reverse
-            seen = Pose(pose.x, pose.y, wrap_angle(pose.theta + math.pi)) if step.reverse else pose
+            seen = _turned_round(pose) if step.reverse else pose
             wanted = self.tracker.step(seen, step.desired, dt)
             if self.speed_lag_s > 0.0 and step.accel_mps2 < 0.0:  # a stop's lead
                 wanted = Command(wanted.v + self.speed_lag_s * step.accel_mps2, wanted.w)

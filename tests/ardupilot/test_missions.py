@@ -27,7 +27,7 @@ from .flights import (
     fly_auto,
     fly_daemon_undisturbed,
 )
-from .judge import max_abs_rate_of_change, waypoints_passed_in_order
+from .judge import RunMetrics, max_abs_rate_of_change, waypoints_passed_in_order
 from .missions import LONG_LEG, OCTAGON, SQUARE, SQUARE_EAST, SQUARE_SOUTH, Mission
 from .procs import MODELS, STOCK_CONFIG, ArduPilotDist
 
@@ -58,6 +58,16 @@ def _fly_stock(ardupilot: ArduPilotDist, workdir: Path, model: str, mission: Mis
     return fly_daemon_undisturbed(ardupilot, workdir, model=model, speedup=SPEEDUP,
                                   mission=mission, cruise_mps=STOCK_CRUISE_MPS)
 
+def _passed_and_stopped(flight: Flight) -> RunMetrics:
+    """The flight finished, passed every waypoint and stopped within PASS_M; its metrics."""
+    metrics = flight.metrics()
+    assert metrics is not None, _explain(flight)
+    assert flight.finished, _explain(flight)
+    assert metrics.worst_waypoint_miss_m <= PASS_M, _explain(flight)
+    assert metrics.stop_distance_m <= PASS_M, _explain(flight)
+    return metrics
+
+
 def _assert_half_of_auto_s_cross_track(ardupilot: ArduPilotDist, tmp_path: Path, ours: Flight,
                                        mission: Mission) -> None:
     """AUTO flies ``mission`` on ``ours``'s model; our cross-track must be at most half."""
@@ -85,12 +95,8 @@ def stock_square(request: pytest.FixtureRequest, ardupilot: ArduPilotDist,
 def test_stock_config_passes_every_waypoint_of_the_square_and_stops_on_the_last(
         stock_square: Flight) -> None:
     flight = stock_square
-    metrics = flight.metrics()
-    assert metrics is not None, _explain(flight)
-    assert flight.finished, _explain(flight)
+    metrics = _passed_and_stopped(flight)
     assert metrics.waypoints_passed == len(SQUARE.waypoints_enu), _explain(flight)
-    assert metrics.worst_waypoint_miss_m <= PASS_M, _explain(flight)
-    assert metrics.stop_distance_m <= PASS_M, _explain(flight)
 
 
 def test_stock_config_passes_each_corner_of_the_square_within_0_1_m_counter_steering_at_most_once(
@@ -139,12 +145,7 @@ def test_stock_config_flies_a_square_whose_first_leg_is_not_ahead(
         stock_square_east: Flight) -> None:
     """Acceptance says "any first-leg direction": here the first leg is east, the
     rover faces north."""
-    flight = stock_square_east
-    metrics = flight.metrics()
-    assert flight.finished, _explain(flight)
-    assert metrics is not None
-    assert metrics.worst_waypoint_miss_m <= PASS_M, _explain(flight)
-    assert metrics.stop_distance_m <= PASS_M, _explain(flight)
+    _passed_and_stopped(stock_square_east)
 
 
 @pytest.fixture(scope="module", params=MODELS)
@@ -165,11 +166,7 @@ def test_stock_config_flies_a_square_whose_first_leg_is_behind_it_back_on_the_le
     waypoint kept it off the whole first leg, and the forward loop before the reverse
     start cost the car 0.62 m RMS over the run (docs/ARDUPILOT.md, "The start")."""
     flight = stock_square_south
-    metrics = flight.metrics()
-    assert flight.finished, _explain(flight)
-    assert metrics is not None
-    assert metrics.worst_waypoint_miss_m <= PASS_M, _explain(flight)
-    assert metrics.stop_distance_m <= PASS_M, _explain(flight)
+    metrics = _passed_and_stopped(flight)
     assert metrics.cross_track_rms_away_m <= 0.06, _explain(flight)
     engaged = flight.engage_s
     assert engaged is not None

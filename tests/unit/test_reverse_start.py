@@ -20,7 +20,7 @@ from neurotrack.service.control.reference import (
 from neurotrack.sim.plant import Plant, PlantConfig, Steering
 
 from neurotrack.geometry import Command, Pose, wrap_angle
-from neurotrack.reverse_start import REVERSE_ABOVE_RAD, ReverseArc, plan_reverse_start
+from neurotrack.reverse_start import ReverseArc, plan_reverse_start
 from neurotrack.rover import RoverLimits, RoverParams
 
 NORTH = Pose(0.0, 0.0, math.pi / 2)
@@ -97,13 +97,6 @@ def test_a_bad_reverse_setting_is_refused_naming_it(field_name: str, value: floa
     kw = {"radius_m": 1.2, "speed_mps": 0.4, "accel_mps2": 0.5, field_name: value}
     with pytest.raises(ValueError, match=field_name):
         plan_reverse_start(NORTH, (0.0, -20.0), **kw)
-
-
-def test_the_threshold_is_the_forward_loop_s() -> None:
-    from neurotrack import path_geometry
-
-    assert math.degrees(REVERSE_ABOVE_RAD) == 100.0
-    assert "100" in (path_geometry.__doc__ or "") + (path_geometry._start_behind.__doc__ or "")
 
 
 # -- the reference ---------------------------------------------------------------------
