@@ -369,7 +369,11 @@ class ControlLoop:
         ref = cross = wanted = None
         self._backing_up = False
         if self.safety.state is State.TRACKING and sample is not None:
-            ref, wanted, cross = self._track(sample, now, dt)            # reference, tracker
+            # The reference keeps the mission's time: it moves on by the whole gap since
+            # the last tick (under pose_timeout_s, or stall() has stopped), while the
+            # tracker and the limiter integrate at most _MAX_DT_S.
+            elapsed = min(timing.dt_s, self.safety.params.pose_timeout_s)
+            ref, wanted, cross = self._track(sample, now, dt, elapsed)    # reference, tracker
         command = self.limiter.limit(self.safety.state, wanted, dt)            # limits
         changes += self._follow(sample, now)
         pose = None if sample is None else sample.pose
@@ -398,8 +402,13 @@ class ControlLoop:
                     self._not_drivable(failure, now)
         return changes
 
-    def _track(self, sample: PoseSample, now: float, dt: float) -> _Tracked:
-        """Reference and tracker for this tick: (desired, command, cross-track)."""
+    def _track(self, sample: PoseSample, now: float, dt: float,
+               elapsed_s: float) -> _Tracked:
+        """Reference and tracker for this tick: (desired, command, cross-track).
+
+        ``dt`` is the tracker's step, ``elapsed_s`` the time since the last tick, by which
+        the reference moves on.
+        """
         pose = sample.pose
         failure = self.reference.take_over(pose, self.limiter.last.v)
         if failure is not None:
@@ -407,16 +416,21 @@ class ControlLoop:
             return None, None, None
         if not self.reference.has_path:
             return None, None, None  # from rest, waiting for the path: zero
-        if now - sample.stamp_s > self.hold_after_s:
-            return None, self.limiter.last, None  # no new pose: hold, do not chase
+        holding = now - sample.stamp_s > self.hold_after_s
         try:
-            step = self.reference.advance(dt, pose)
+            step = self.reference.advance(elapsed_s, pose)
             if step is None:
                 return None, None, None
+            self._backing_up = step.reverse
+            if holding:
+                # No new pose: hold the last command, do not chase the aging pose. The
+                # rover drives on meanwhile, so the reference does too: frozen, it came
+                # back 0.34 m behind a skid at 2 m/s after a 0.2 s gap on ArduPilot,
+                # and the skid rang through the next corner (docs/ARDUPILOT.md).
+                return step.desired, self.limiter.last, None
             # Backing up (reverse_start): the tracker drives the virtual rover that
             # faces the way it moves (heading + pi); its speed is the real one negated,
             # its yaw rate the real one (neurotrack/reverse_start.py).
-            self._backing_up = step.reverse
             seen = _turned_round(pose) if step.reverse else pose
             wanted = self.tracker.step(seen, step.desired, dt)
             if self.speed_lag_s > 0.0 and step.accel_mps2 < 0.0:  # a stop's lead

@@ -15,6 +15,7 @@ import pytest
 from neurotrack.service.config import load_config
 from neurotrack.service.mission.client import UploadTransfer, run_transfer
 
+from tests.ardupilot.judge import cross_track_m, rms
 from tests.small_missions import SMALL_MISSION_CONFIG
 
 from .conftest import Sitl, TruthRow, closest_approach_m, local_items, read_runlog, read_truth
@@ -40,11 +41,11 @@ def _upload(sitl: Sitl, points: list[tuple[float, float]]) -> None:
 
 def _drive(sitl: Sitl, points: list[tuple[float, float]], *, duration_s: float,
            tolerance_m: float, config: str | None = None,
-           sim_args: tuple[str, ...] = ()) -> list[TruthRow]:
+           sim_args: tuple[str, ...] = (), faults: str | None = None) -> list[TruthRow]:
     """The daemon (--auto-engage) drives ``points`` uploaded over its GCS link on our
     simulator; every waypoint passed within ``tolerance_m``, the daemon exits 0."""
     sitl.start_daemon("--auto-engage", config=config)
-    sitl.start_sim(*sim_args, duration_s=duration_s)
+    sitl.start_sim(*sim_args, duration_s=duration_s, faults=faults)
     sitl.wait_for(lambda: "event=ready" in sitl.daemon_text(), "daemon ready", proc=sitl.daemon)
     _upload(sitl, points)
     truth = sitl.wait_sim()
@@ -161,5 +162,26 @@ def test_stock_config_backs_a_car_whose_first_leg_is_behind_it_round_onto_the_le
     # along a diagonal from where it stopped backing.
     on_leg = [r for r in truth if -9.0 < r.y < -3.0 and r.t < 40.0]  # before the swerve
     assert max(abs(r.x) for r in on_leg) < 0.1
+    end = truth[-1]
+    assert math.hypot(end.x, end.y) < 0.3
+
+
+def test_a_pose_gap_every_1_7_s_does_not_throw_a_skid_at_2_m_s_off_its_square(
+        sitl: Sitl) -> None:
+    # 0.2 s without a pose, 30 times (not yet stale: the last command is held). The
+    # reference keeps the mission's time through each gap; frozen, it fell 0.2 s behind
+    # the rover every time: 0.406 m RMS, 1.33 m at worst, 2.8 m short of the end at 60 s
+    # (0.047 and 0.13 m now). On ArduPilot's skid, one such gap before a corner made it
+    # ring through the corner.
+    config = "path:\n  cruise_speed_mps: 2.0\n  max_lead_m: 5.2\nlimits:\n  max_speed_mps: 2.0\n"
+    square = [(0.0, 20.0), (20.0, 20.0), (20.0, 0.0), (0.0, 0.0)]  # from home, facing north
+    gaps = "".join(f"  - {{fault: pose_dropout, at_s: {4.0 + 1.7 * k:.2f}, duration_s: 0.2}}\n"
+                   for k in range(30))
+    truth = _drive(sitl, square, duration_s=60.0, tolerance_m=0.3, config=config,
+                   sim_args=("--steering", "skid", "--start", f"0,0,{math.pi / 2}"),
+                   faults="faults:\n" + gaps)
+    off = [cross_track_m(r.x, r.y, [(0.0, 0.0), *square]) for r in truth if abs(r.v) > 0.05]
+    assert rms(off) < 0.1
+    assert max(off) < 0.3
     end = truth[-1]
     assert math.hypot(end.x, end.y) < 0.3

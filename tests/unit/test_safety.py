@@ -432,6 +432,48 @@ def test_a_pose_that_stops_updating_holds_the_last_command_instead_of_chasing_it
     assert [r.command for r in held[3:]] == [held[2].command] * 11
 
 
+def _lead_after(ticks: int = 120, gap_ticks: range = range(0), late_tick: int | None = None,
+                late_s: float = 0.0) -> float:
+    """The reference's lead over the rover [m] after driving the mission east for
+    ``ticks`` periods at the scripted command (the rover moves as commanded): no pose in
+    ``gap_ticks``; the loop ``late_s`` late for ``late_tick`` while poses kept coming."""
+    loop, clock = _loop(ScriptedTracker(Command(0.5, 0.0))), FakeClock(100.0)
+    sched = RateScheduler(50.0, clock.now())
+    x, v = 0.0, 0.0
+    record = None
+    for i in range(ticks):
+        if i == late_tick:
+            clock.advance(late_s)
+            x += v * late_s
+        loop.on_vehicle(VehicleStatus(True, True, "GUIDED", clock.now()))
+        if i not in gap_ticks:
+            loop.on_pose(PoseSample(Pose(x, 0.0, 0.0), clock.now()))
+        record = loop.tick(sched.on_wake(clock.now()))
+        v = record.command.v
+        x += v * DT
+        clock.advance(DT)
+    assert record is not None
+    assert record.state == "tracking"
+    assert record.ref is not None
+    return record.ref.x - x
+
+
+def test_a_pose_gap_does_not_leave_the_reference_behind_the_rover_that_drove_on() -> None:
+    # 0.24 s without a pose (not yet stale): the last command is held and the rover
+    # drives on, so the reference keeps the mission's time too. Frozen, it was 0.34 m
+    # behind a skid at 2 m/s after a 0.2 s gap on ArduPilot's SITL, and the skid rang
+    # through the next corner.
+    assert _lead_after(gap_ticks=range(60, 72)) == pytest.approx(_lead_after(), abs=0.005)
+
+
+def test_a_late_tick_moves_the_reference_on_by_the_whole_gap() -> None:
+    # The loop itself ran 0.24 s late (under the pose timeout: not a stall) while the
+    # rover drove the last command: the tracker integrates at most 0.1 s of it, the
+    # reference moves on by all of it, as over 12 ticks on time.
+    assert _lead_after(late_tick=60, late_s=12 * DT) == pytest.approx(_lead_after(ticks=132),
+                                                                      abs=0.005)
+
+
 # ------------------------------------------------------------- a stalled loop
 
 
