@@ -202,10 +202,14 @@ class ReferenceGovernor:
         index, t_stop, _ = self._holds[self._hold]
         return self._tau_s >= t_stop and self._reached <= index
 
-    @property
-    def accel_mps2(self) -> float:
-        """The path's acceleration at the reference, scaled by the rate [m/s^2]."""
-        return self._rate * self._timing()[2]
+    def speed_ahead_mps(self, ahead_s: float) -> float:
+        """The speed the reference will hand out ``ahead_s`` [s] of path time on, at
+        the rate in force, not beyond the next stop (where it is 0) [m/s]."""
+        end = self.path.duration_s
+        if self._hold < len(self._holds):
+            end = min(end, self._holds[self._hold][1])
+        t = min(self._tau_s + self._rate * ahead_s, end)
+        return self._rate * self.path.timing(t)[1]
 
     @property
     def lead_m(self) -> float:

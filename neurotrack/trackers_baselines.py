@@ -201,6 +201,9 @@ class PurePursuitTracker(RampTracker[PurePursuitParams]):
     """
 
     name = "pure_pursuit"
+    # It keeps any along-track offset, so a stop's lead (the daemon's speed_lag_s)
+    # would leave it short of the end for good: the daemon gives it none.
+    corrects_along_track = False
     __slots__ = ()
 
     def __init__(self, params: PurePursuitParams | None = None) -> None:

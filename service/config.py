@@ -120,7 +120,7 @@ class LimitsConfig:
     max_yaw_accel_rad_s2: float = _opt(3.0, gt=0.0, le=100.0, unit="rad/s^2")
     # how long the vehicle's speed trails a change of command: a stop's command leads
     # the reference's deceleration by it (control/tick.py); 0: no lead
-    speed_lag_s: float = _opt(0.5, ge=0.0, le=2.0, unit="s")
+    speed_lag_s: float = _opt(0.4, ge=0.0, le=2.0, unit="s")
     # auto: ask the autopilot (its servo functions); car: cannot turn in place; skid: can
     steering: str = "auto"
 

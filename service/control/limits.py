@@ -65,19 +65,23 @@ class CommandLimiter:
         autopilot stopped the rover itself while the loop did not run)."""
         self._last = STOP
 
-    def limit(self, state: State, wanted: Command | None, dt_s: float) -> Command:
+    def limit(self, state: State, wanted: Command | None, dt_s: float,
+              speed_up_mps2: float | None = None) -> Command:
         """The command for this tick; it becomes :attr:`last`.
 
         Args:
             state: the safety state after this tick's decision.
             wanted: the tracker's command while TRACKING (None: none this tick).
             dt_s: the tick's control period [s].
+            speed_up_mps2: while TRACKING, |v| grows at most this fast [m/s^2] (at most
+                the limits' acceleration; None: that). Slowing down keeps the limits'.
         """
         last = self._last
         if state is State.TRACKING:
             wanted = STOP if wanted is None else wanted  # no command yet: slew toward zero
             if wanted.is_finite():
-                cmd = self._slew(clamp_command(self.limits, wanted), last, dt_s)
+                cmd = self._slew(clamp_command(self.limits, wanted), last, dt_s,
+                                 speed_up_mps2)
             else:
                 self.non_finite += 1
                 cmd = STOP  # never a non-finite value on the wire, not even slewed
@@ -95,8 +99,13 @@ class CommandLimiter:
             return STOP
         return cmd
 
-    def _slew(self, cmd: Command, last: Command, dt_s: float) -> Command:
-        dv = self.limits.max_accel_mps2 * dt_s
+    def _slew(self, cmd: Command, last: Command, dt_s: float,
+              speed_up_mps2: float | None) -> Command:
+        accel = self.limits.max_accel_mps2
+        dv = accel * dt_s
+        du = dv if speed_up_mps2 is None else min(speed_up_mps2, accel) * dt_s
+        up = du if last.v >= 0.0 else dv  # |v| grows by du at most, from rest too
+        down = du if last.v <= 0.0 else dv
         dw = self.limits.max_yaw_accel_rad_s2 * dt_s
-        return Command(min(max(cmd.v, last.v - dv), last.v + dv),
+        return Command(min(max(cmd.v, last.v - down), last.v + up),
                        min(max(cmd.w, last.w - dw), last.w + dw))

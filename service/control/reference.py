@@ -55,6 +55,7 @@ CAR_START_TURN_RADIUS_M = 1.0
 REVERSE_RADIUS_M = 1.2 * CAR_START_TURN_RADIUS_M
 REVERSE_SPEED_MPS = 0.4
 START_OFFSET_M = 0.1  # a path built off the tick is used if the rover is this close to its start
+_REST_MPS = 1e-6  # a reference speed at or under this is at rest
 TAKEOVER_OFFSET_M = 2.0  # ... or this close for a takeover (moving on; the reference starts
 #                          at the rover's projection, not behind it)
 
@@ -112,13 +113,23 @@ class ReferenceStep:
         desired: the desired state for the tracker.
         cross_track_m: the rover's distance from the path, at its projection [m].
         done: the mission is complete (see :attr:`ReferenceGovernor.done`).
+        slowing_mps: how much slower the reference will be ``ahead_s`` on (0 if it
+            will not be slower) [m/s]; see :meth:`MissionReference.advance`.
+        rest_ahead: the reference, still moving, will be at rest ``ahead_s`` on.
+        reverse: backing up: ``desired`` is the virtual forward rover's.
     """
 
     desired: DesiredState
     cross_track_m: float
     done: bool
-    accel_mps2: float = 0.0
-    reverse: bool = False  # backing up: ``desired`` is the virtual forward rover's
+    slowing_mps: float = 0.0
+    rest_ahead: bool = False
+    reverse: bool = False
+
+
+def _resting(ahead_mps: float, now_mps: float) -> bool:
+    """A reference moving now that will be at rest later."""
+    return ahead_mps <= _REST_MPS < now_mps
 
 
 class Install(enum.Enum):
@@ -399,14 +410,17 @@ class MissionReference:
 
     # ----------------------------------------------------------------- the tick
 
-    def advance(self, dt_s: float, pose: Pose) -> ReferenceStep | None:
+    def advance(self, dt_s: float, pose: Pose, ahead_s: float = 0.0) -> ReferenceStep | None:
         """Move the reference on by ``dt_s`` [s] for the rover at ``pose`` (None: no path).
+
+        ``ahead_s``: how far on [s] the step's ``slowing_mps`` looks (the vehicle's speed
+        lag, so the command can lead a deceleration by it).
 
         Raises:
             ValueError: from the governor (a non-finite pose or dt).
         """
         if self._reversing is not None:
-            return self._reverse_step(dt_s, pose)
+            return self._reverse_step(dt_s, pose, ahead_s)
         active = self._active
         if active is None:
             return None
@@ -417,11 +431,12 @@ class MissionReference:
         # point is the cross-track error, without a second, whole-path search.
         on_x, on_y, _, _ = gov.path.geometry_at_s(gov.robot_s_m)
         cross = math.hypot(pose.x - on_x, pose.y - on_y)
+        ahead = gov.speed_ahead_mps(ahead_s) if ahead_s > 0.0 else desired.v
         # (During a takeover the old mission's end is not this mission's.)
         return ReferenceStep(desired, cross, gov.done and active.mission == self._mission,
-                             gov.accel_mps2)
+                             min(0.0, ahead - desired.v), _resting(ahead, desired.v))
 
-    def _reverse_step(self, dt_s: float, pose: Pose) -> ReferenceStep | None:
+    def _reverse_step(self, dt_s: float, pose: Pose, ahead_s: float) -> ReferenceStep | None:
         """Backing up: the arc's desired state this tick; None once it has ended (the
         next tick's :meth:`take_over` files the path from rest)."""
         reversing = self._reversing
@@ -433,12 +448,14 @@ class MissionReference:
             self._backed_up_from = reversing.leg_start
             _log.info("event=reverse_start_done x=%.2f y=%.2f", pose.x, pose.y)
             return None
-        desired, accel = reversing.arc.desired_at(reversing.t_s)
+        desired, _ = reversing.arc.desired_at(reversing.t_s)
+        ahead, _ = reversing.arc.desired_at(reversing.t_s + ahead_s)
         reversing.t_s += dt_s
         # Off the arc: the lateral distance from the virtual rover's desired point.
         lateral = (-(pose.x - desired.x) * math.sin(desired.theta)
                    + (pose.y - desired.y) * math.cos(desired.theta))
-        return ReferenceStep(desired, abs(lateral), False, accel, reverse=True)
+        return ReferenceStep(desired, abs(lateral), False, min(0.0, ahead.v - desired.v),
+                             _resting(ahead.v, desired.v), reverse=True)
 
     # ----------------------------------------------------------------- building
 

@@ -194,9 +194,15 @@ class ControlLoop:
         steering: "car", "skid" or None (unknown, planned as a car); see
             :meth:`set_steering`.
         speed_lag_s: how long the vehicle's speed trails its command [s]. While the
-            reference decelerates, the command leads it by that much (v + lag * a,
-            the first-order lag's feed-forward), so the rover stops where the path
-            does instead of ``lag * v`` past it; 0: no lead. Only on the way down:
+            reference decelerates, the command leads it by that much (it gets the
+            reference's slowing over the next ``lag`` s, v(t + lag) - v(t)), so the
+            rover stops where the path does instead of ``lag * v`` past it; 0: no
+            lead. Not v + lag * a, the first-order lag's feed-forward: that steps
+            with the path's acceleration, and on ArduPilot's car the step made the
+            stop's sharpest deceleration (0.76 m/s^2 on a 0.5 path). Once the reference
+            will be at rest within the lag, the command is 0: a small positive one
+            (the tracker closing its last centimetres) made ArduPilot's car brake
+            through zero and roll back at 0.17 m/s. Only on the way down:
             on the way up, a command leading ArduPilot's speed loop made the SITL
             car overshoot the cruise more and wobble its yaw at the start, while a
             late start costs nothing at the stop (docs/ARDUPILOT.md, "The stop").
@@ -374,7 +380,10 @@ class ControlLoop:
             # tracker and the limiter integrate at most _MAX_DT_S.
             elapsed = min(timing.dt_s, self.safety.params.pose_timeout_s)
             ref, wanted, cross = self._track(sample, now, dt, elapsed)    # reference, tracker
-        command = self.limiter.limit(self.safety.state, wanted, dt)            # limits
+        # Speeding up, the command keeps to the path's acceleration: faster is the tracker
+        # catching up, which ArduPilot's car turned into a 0.75 m/s^2 start (0.67 now).
+        command = self.limiter.limit(self.safety.state, wanted, dt,            # limits
+                                     self.reference.path_limits.max_accel_mps2)
         changes += self._follow(sample, now)
         pose = None if sample is None else sample.pose
         # The error the tracker saw: backing up, that of the rover turned round.
@@ -418,7 +427,9 @@ class ControlLoop:
             return None, None, None  # from rest, waiting for the path: zero
         holding = now - sample.stamp_s > self.hold_after_s
         try:
-            step = self.reference.advance(elapsed_s, pose)
+            lead_s = self.speed_lag_s if getattr(self.tracker, "corrects_along_track",
+                                                 True) else 0.0
+            step = self.reference.advance(elapsed_s, pose, lead_s)
             if step is None:
                 return None, None, None
             self._backing_up = step.reverse
@@ -433,8 +444,10 @@ class ControlLoop:
             # its yaw rate the real one (neurotrack/reverse_start.py).
             seen = _turned_round(pose) if step.reverse else pose
             wanted = self.tracker.step(seen, step.desired, dt)
-            if self.speed_lag_s > 0.0 and step.accel_mps2 < 0.0:  # a stop's lead
-                wanted = Command(wanted.v + self.speed_lag_s * step.accel_mps2, wanted.w)
+            if step.rest_ahead:  # at rest within the lag: stop asking for speed now
+                wanted = Command(0.0, wanted.w)
+            elif step.slowing_mps < 0.0:  # a stop's lead: the reference speed lag s on
+                wanted = Command(wanted.v + step.slowing_mps, wanted.w)
             wanted = _no_backing_up(wanted, seen, step.desired)
             if step.reverse:
                 wanted = Command(-wanted.v, wanted.w)

@@ -94,18 +94,21 @@ controller:
 
 limits:
   # The rover's limits. Every command leaving the daemon is clamped to them, and
-  # while tracking its change per tick is limited by the accelerations.
+  # while tracking its change per tick is limited by the accelerations (speeding up,
+  # by path.max_accel_mps2 if that is lower: faster is the tracker catching up, and
+  # ArduPilot's SITL car turned it into a 0.75 m/s^2 start; docs/ARDUPILOT.md).
   max_speed_mps: 1.0
   max_accel_mps2: 1.0
   max_yaw_rate_rad_s: 1.5
   max_yaw_accel_rad_s2: 3.0
   # How long the vehicle's speed trails a change of its command [s]. The command
-  # leads the reference's deceleration by it, so a stop ends at its waypoint, not
-  # that far past (ArduPilot's SITL rovers: 0.35-0.45 s, and the SITL car then
-  # coasts ~0.2 m under ATC_STOP_SPEED: 0.5 keeps its stop 0.2 m from the end;
-  # docs/ARDUPILOT.md, "The stop"). 0: no lead. An overrun is not driven back: a
-  # rover facing along its path is never commanded in reverse.
-  speed_lag_s: 0.5
+  # leads the reference's deceleration by it (it is given the reference's slowing
+  # over the next speed_lag_s, and 0 once the reference will be at rest within it),
+  # so a stop ends at its waypoint, not that far past (ArduPilot's SITL rovers:
+  # 0.35-0.45 s, and the SITL car then coasts under ATC_STOP_SPEED; docs/ARDUPILOT.md,
+  # "The stop"). 0: no lead. An overrun is not driven back: a rover facing along its
+  # path is never commanded in reverse.
+  speed_lag_s: 0.4
   # Can the vehicle turn in place? auto: the daemon reads the autopilot's
   # SERVO1_FUNCTION and SERVO3_FUNCTION (PARAM_REQUEST_READ) and logs
   # event=steering_detected: left/right throttles (73/74) = skid, a steering servo

@@ -118,7 +118,9 @@ def test_on_start_restart_drives_from_the_first_waypoint_and_resume_does_not(
             await _toggle_guided(h)
             await h.wait_for(lambda: h.daemon.state is State.HOLDING
                              and h.daemon.control.reason == "mission complete", 60.0)
-            assert (_closest(h, *LEGS[0]) < 0.35) is via_first
+            # Via the first waypoint: within 0.34-0.35 m of it (the stop's lead eases
+            # the corner); not via it: 2.45 m.
+            assert (_closest(h, *LEGS[0]) < 0.5) is via_first
             assert _closest(h, *LEGS[2]) < 0.3
 
     _run(main)

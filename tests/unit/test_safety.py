@@ -28,6 +28,7 @@ from neurotrack.rover import RoverLimits
 from neurotrack.waypoints import PathLimits
 
 DT = 0.02
+SPEED_UP = PathLimits().max_accel_mps2  # while tracking |v| grows at most this fast
 
 
 def operator_engaging() -> Engagement:
@@ -378,6 +379,23 @@ def test_commands_are_clamped_to_the_limits_and_never_jump() -> None:
         assert abs(b.w - a.w) <= 3.0 * DT + 1e-12
 
 
+def test_while_tracking_the_command_speeds_up_at_the_path_s_rate_and_slows_at_the_rover_s(
+        ) -> None:
+    # Faster than the path accelerates is the tracker catching up: on ArduPilot's car
+    # a command rising at up to 0.57 m/s^2 made a 0.75 m/s^2 start (0.67 kept to 0.5).
+    # Braking keeps the rover's whole limit, forwards and in reverse.
+    limiter = CommandLimiter(RoverLimits(1.0, 1.0, 1.5, 3.0))
+    ups = [limiter.limit(State.TRACKING, Command(1.0, 0.0), DT, 0.5).v for _ in range(5)]
+    assert ups == pytest.approx([0.5 * DT * k for k in range(1, 6)])
+    assert limiter.limit(State.TRACKING, Command(0.0, 0.0), DT, 0.5).v == pytest.approx(
+        ups[-1] - 1.0 * DT)
+    limiter.rest()
+    backs = [limiter.limit(State.TRACKING, Command(-1.0, 0.0), DT, 0.5).v for _ in range(3)]
+    assert backs == pytest.approx([-0.5 * DT * k for k in range(1, 4)])
+    assert limiter.limit(State.TRACKING, Command(0.0, 0.0), DT, 0.5).v == pytest.approx(
+        backs[-1] + 1.0 * DT)
+
+
 def test_the_daemon_never_commands_reverse_a_rover_ahead_of_its_reference_waits() -> None:
     # The paper's law asks for v < 0 when the rover is ahead of the reference (at the
     # end of a mission, by centimetres); every path is driven forwards, so the guard
@@ -514,8 +532,9 @@ def test_after_a_5_s_freeze_the_first_tick_stops_at_rest_though_every_pose_is_fr
     first, second, third = _tick_after(loop, clock, sched, 5.0)
     assert first == STOP
     assert loop.safety.stop_reason is None  # resumed by the second tick
-    assert (second.v, second.w) == (pytest.approx(1.0 * DT), pytest.approx(3.0 * DT))
-    assert third.v == pytest.approx(2 * 1.0 * DT)
+    # (Speeding up, at the path's 0.5 m/s^2, not the rover's 1.0.)
+    assert (second.v, second.w) == (pytest.approx(SPEED_UP * DT), pytest.approx(3.0 * DT))
+    assert third.v == pytest.approx(2 * SPEED_UP * DT)
     assert tracker.resets == resets + 1
 
 
@@ -542,7 +561,7 @@ def test_a_stall_shorter_than_the_autopilot_timeout_ramps_down_from_the_last_com
     states = [r.state for r in records]
     assert states[-2:] == ["holding", "tracking"]
     assert records[-2].command == STOP
-    assert records[-1].command.v == pytest.approx(1.0 * DT)  # from rest
+    assert records[-1].command.v == pytest.approx(SPEED_UP * DT)  # from rest
     for a, b in itertools.pairwise(r.command for r in records):
         assert a.v - b.v <= 1.0 * DT + 1e-12  # never a step down either
 
@@ -606,8 +625,8 @@ def _drive_on_the_reference(speed_lag_s: float) -> list[tuple[float, float]]:
 
 
 def test_a_stop_s_command_leads_the_reference_deceleration_by_the_speed_lag() -> None:
-    # v + lag * a on the way down (a = -0.5 m/s^2 here: 0.15 m/s below the reference),
-    # the reference's own speed on the way up and at cruise.
+    # The reference's slowing over the next lag s on the way down (at -0.5 m/s^2 and
+    # 0.3 s: 0.15 m/s below the reference), its own speed on the way up and at cruise.
     led = _drive_on_the_reference(0.3)
     plain = _drive_on_the_reference(0.0)
     assert all(cmd == pytest.approx(ref, abs=1e-9) for ref, cmd in plain)
@@ -621,3 +640,20 @@ def test_a_stop_s_command_leads_the_reference_deceleration_by_the_speed_lag() ->
     assert max(gaps) == pytest.approx(0.15, abs=1e-6)
     assert max(ref - cmd for ref, cmd in falling) <= 0.15 + 1e-6
     assert min(cmd for _, cmd in led) >= 0.0  # led below zero at the very end: 0, never reverse
+
+
+def test_a_stop_s_lead_slows_the_command_no_faster_than_the_path_decelerates() -> None:
+    # The path's deceleration steps (0 to 0.14, then 0.5 m/s^2: its cells); v + lag * a
+    # stepped the command down with it, at the limiter's 1 m/s^2, and ArduPilot's car
+    # braked at 0.76 m/s^2. The lead is the reference's own slowing lag s on: its
+    # command never slows faster than the path does (0.5 m/s^2).
+    led = _drive_on_the_reference(0.5)
+    slopes = [(b - a) / DT for (_, a), (_, b) in itertools.pairwise(led)]
+    assert min(slopes) >= -0.5 - 1e-6
+    assert min(slopes) < -0.45  # (it does decelerate)
+    # The last 0.5 s (0.25 m/s down to rest at 0.5 m/s^2): 0, not the tracker's last
+    # few cm/s, which ArduPilot's car braked through zero and rolled back from.
+    top = max(range(len(led)), key=lambda i: led[i][0])
+    last = [cmd for ref, cmd in led[top:] if 0.0 < ref < 0.24]
+    assert last
+    assert all(cmd == 0.0 for cmd in last)
