@@ -144,21 +144,8 @@ path:
                                  # 1.5 m/s rounding halves the cross-track but misses
                                  # by 0.57 m, AUTO 0.30: docs/ARDUPILOT.md, "Corners").
                                  # A skid's always pass through. null: at any speed
-  pass_through_max_speed_mps: 1.8  # a car's corners pass through their waypoints on
-                                 # paths up to this speed, and are rounded inside on
-                                 # faster ones (ArduPilot's SITL car at 2.0 m/s: 0.079 m
-                                 # cross-track RMS against AUTO's 0.169, worst miss
-                                 # 0.62 m against 0.69; passing through: 0.186 m; at
-                                 # 1.5 m/s rounding halves the cross-track but misses
-                                 # by 0.57 m, AUTO 0.30: docs/ARDUPILOT.md, "Corners").
-                                 # A skid's always pass through. null: at any speed
   start_tau_s: 0.5               # start-up ramp time constant [s]; 0 = none
   arrival_tolerance_m: 0.3       # distance to the last waypoint that counts as arrived
-  reverse_start: true            # a car (or unknown steering) whose first waypoint is
-                                 # over 100° off its heading backs up along a 1.2 m arc
-                                 # at <= 0.4 m/s first, then rejoins the first leg
-                                 # (a three-point turn); false: it loops forward ahead
-                                 # of itself (docs/ARDUPILOT.md, "The start")
   reverse_start: true            # a car (or unknown steering) whose first waypoint is
                                  # over 100° off its heading backs up along a 1.2 m arc
                                  # at <= 0.4 m/s first, then rejoins the first leg

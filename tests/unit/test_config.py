@@ -9,6 +9,7 @@ import dataclasses
 from pathlib import Path
 
 import pytest
+import yaml
 from neurotrack.service.cli import run as run_cli
 from neurotrack.service.config import SECTIONS, Config, default_state_dir, load_config
 from neurotrack.service.errors import ConfigError, TransportUnavailable
@@ -156,6 +157,10 @@ def test_the_shipped_config_is_valid_and_documents_every_key() -> None:
     config = load_config(path)
     assert isinstance(config, Config)
     text = path.read_text()
+    # Each key once (yaml.safe_load keeps a repeated key's last value silently).
+    for node in [n for n in yaml.compose(text).value if isinstance(n[1], yaml.MappingNode)]:
+        keys = [k.value for k, _ in node[1].value]
+        assert len(keys) == len(set(keys)), f"{node[0].value}: a key is repeated"
     for section, cls in SECTIONS.items():
         assert f"\n{section}:\n" in text
         for f in dataclasses.fields(cls):
