@@ -115,7 +115,6 @@ class ReferenceStep:
         done: the mission is complete (see :attr:`ReferenceGovernor.done`).
         slowing_mps: how much slower the reference will be ``ahead_s`` on (0 if it
             will not be slower) [m/s]; see :meth:`MissionReference.advance`.
-        rest_ahead: the reference, still moving, will be at rest ``ahead_s`` on.
         reverse: backing up: ``desired`` is the virtual forward rover's.
     """
 
@@ -123,13 +122,12 @@ class ReferenceStep:
     cross_track_m: float
     done: bool
     slowing_mps: float = 0.0
-    rest_ahead: bool = False
     reverse: bool = False
 
-
-def _resting(ahead_mps: float, now_mps: float) -> bool:
-    """A reference moving now that will be at rest later."""
-    return ahead_mps <= _REST_MPS < now_mps
+    @property
+    def rest_ahead(self) -> bool:
+        """The reference, moving now, will be at rest ``ahead_s`` on."""
+        return self.desired.v + self.slowing_mps <= _REST_MPS < self.desired.v
 
 
 class Install(enum.Enum):
@@ -434,7 +432,7 @@ class MissionReference:
         ahead = gov.speed_ahead_mps(ahead_s) if ahead_s > 0.0 else desired.v
         # (During a takeover the old mission's end is not this mission's.)
         return ReferenceStep(desired, cross, gov.done and active.mission == self._mission,
-                             min(0.0, ahead - desired.v), _resting(ahead, desired.v))
+                             min(0.0, ahead - desired.v))
 
     def _reverse_step(self, dt_s: float, pose: Pose, ahead_s: float) -> ReferenceStep | None:
         """Backing up: the arc's desired state this tick; None once it has ended (the
@@ -455,7 +453,7 @@ class MissionReference:
         lateral = (-(pose.x - desired.x) * math.sin(desired.theta)
                    + (pose.y - desired.y) * math.cos(desired.theta))
         return ReferenceStep(desired, abs(lateral), False, min(0.0, ahead.v - desired.v),
-                             _resting(ahead.v, desired.v), reverse=True)
+                             reverse=True)
 
     # ----------------------------------------------------------------- building
 
